@@ -1,0 +1,1 @@
+"""The ``bathyplan`` command line."""

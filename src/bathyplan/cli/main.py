@@ -1,0 +1,143 @@
+"""``bathyplan``: simulate and evaluate AUV bathymetric surveys.
+
+Bad input (a missing or corrupt file, an unknown format, an area outside the data, a non-positive
+speed, an unknown name) ends with a one-line message on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bathyplan.config import RunConfig, read_toml
+from bathyplan.errors import BathyplanError, ConfigError
+from bathyplan.planners import PLANNERS, make_planner
+from bathyplan.survey.loop import run_survey
+from bathyplan.survey.outputs import write_run
+from bathyplan.world.area import SurveyArea, parse_area
+from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="bathyplan", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    survey = sub.add_parser("survey", help="simulate one survey and write its run folder")
+    where = survey.add_argument_group("scenario (a named one, or a bathymetry file and an area)")
+    where.add_argument("--scenario", help=f"named scenario: {', '.join(NAMED_SCENARIOS)}")
+    where.add_argument("--bathymetry", type=Path,
+                       help="BAG, GeoTIFF, netCDF/GMT, XYZ/CSV or .npy/.npz file")
+    where.add_argument("--area", help="x_min,x_max,y_min,y_max or 'x1 y1, x2 y2, ...' or "
+                                      "POLYGON((...)), in the grid's local frame (m)")
+    where.add_argument("--cell-size", type=float, help="grid cell size for point clouds and arrays")
+    where.add_argument("--depth-positive-down", action="store_true",
+                       help="the file holds depths (positive down), not elevations")
+    survey.add_argument("--planner", help=f"one of: {', '.join(PLANNERS)} (default lawnmower)")
+    survey.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
+    survey.add_argument("--budget", type=float, help="distance budget in m (default: none)")
+    survey.add_argument("--out", type=Path, required=True, help="run folder to write")
+    survey.add_argument("--config", type=Path, help="TOML configuration file")
+    survey.add_argument("--speed", type=float, help="vehicle speed, m/s (default 0.8)")
+    survey.add_argument("--turning-radius", type=float, help="minimum turning radius, m (10)")
+    survey.add_argument("--vehicle-depth", type=float, help="vehicle depth below surface, m (1)")
+    survey.add_argument("--beams", type=int, help="MBES beams per ping (64)")
+    survey.add_argument("--ping-rate", type=float, help="MBES pings per second (20)")
+    survey.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    survey.add_argument("--no-figure", action="store_true", help="skip the figure")
+
+    sub.add_parser("scenarios", help="list the named scenarios")
+    return parser
+
+
+def _resolve_config(args: argparse.Namespace, file_data: dict[str, Any]) -> RunConfig:
+    config = RunConfig.from_dict(file_data)
+    config = config.replace("vehicle", speed=args.speed, turning_radius=args.turning_radius,
+                            depth=args.vehicle_depth)
+    config = config.replace("sonar", n_beams=args.beams, ping_rate=args.ping_rate)
+    survey_changes: dict[str, Any] = {"seed": args.seed}
+    if args.budget is not None:
+        survey_changes["budget"] = args.budget
+    return config.replace("survey", **{k: v for k, v in survey_changes.items() if v is not None})
+
+
+def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int) -> Scenario:
+    name = args.scenario or (None if args.bathymetry else table.get("name"))
+    bathymetry = args.bathymetry or (None if args.scenario else table.get("bathymetry"))
+    if name and bathymetry:
+        raise ConfigError("give either --scenario or --bathymetry, not both")
+    if name:
+        return load_scenario(name, seed=seed)
+    if not bathymetry:
+        raise ConfigError("give --scenario NAME, or --bathymetry FILE with --area")
+    if args.area:
+        area = parse_area(args.area)
+    elif "area" in table:
+        values = table["area"]
+        if not (isinstance(values, list) and len(values) == 4):
+            raise ConfigError("[scenario] area must be [x_min, x_max, y_min, y_max]")
+        area = SurveyArea.rectangle(*map(float, values))
+    elif "polygon" in table:
+        area = SurveyArea(tuple(tuple(map(float, p)) for p in table["polygon"]))
+    else:
+        raise ConfigError("a bathymetry file needs a survey area (--area)")
+    cell_size = args.cell_size if args.cell_size is not None else table.get("cell_size")
+    positive_down = args.depth_positive_down or bool(table.get("positive_down", False))
+    return user_scenario(bathymetry, area, cell_size=cell_size, positive_down=positive_down)
+
+
+def cmd_survey(args: argparse.Namespace) -> int:
+    file_data = read_toml(args.config) if args.config else {}
+    config = _resolve_config(args, file_data)
+    scenario = _resolve_scenario(args, file_data.get("scenario", {}), config.survey.seed)
+    planner_name = args.planner or file_data.get("planner", {}).get("name", "lawnmower")
+    planner = make_planner(planner_name, scenario, config)
+    if args.out.exists() and not args.out.is_dir():
+        raise ConfigError(f"--out {args.out} exists and is not a folder")
+    expected = config.survey.budget
+    if expected is None and hasattr(planner, "pattern_length"):
+        expected = planner.pattern_length(scenario.start)
+    print(f"bathyplan: {scenario.describe()}; planner {planner_name}", file=sys.stderr)
+    result = run_survey(scenario, planner, config, progress=not args.no_progress,
+                        expected_distance=expected)
+    resolved = {
+        "scenario": {"name": scenario.name, "source": scenario.source,
+                     "polygon": [list(v) for v in scenario.area.vertices],
+                     "start": [scenario.start.x, scenario.start.y, scenario.start.yaw]},
+        "planner": {"name": planner_name},
+        **config.to_dict(),
+    }
+    info = write_run(result, scenario, planner_name, resolved, args.out,
+                     figure=not args.no_figure)
+    print(f"bathyplan: {info['distance_m']:.0f} m, {info['beams']:,} beams, coverage "
+          f"{100 * info['coverage']:.2f} %, {info['end_reason']}; wrote {args.out}")
+    return 0
+
+
+def cmd_scenarios(_: argparse.Namespace) -> int:
+    for name, spec in NAMED_SCENARIOS.items():
+        x0, x1, y0, y1 = spec.area
+        size = (x1 - x0) * (y1 - y0) / 10_000
+        print(f"{name:<12} x [{x0:g}, {x1:g}] y [{y0:g}, {y1:g}] m, {size:.1f} ha — "
+              f"{spec.description}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``bathyplan`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    commands = {"survey": cmd_survey, "scenarios": cmd_scenarios}
+    try:
+        return commands[args.command](args)
+    except BathyplanError as exc:
+        print(f"bathyplan: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("bathyplan: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The survey loop on a simulated clock, its evaluation, outputs and figures."""

@@ -1,0 +1,59 @@
+"""Figures of a survey (matplotlib, non-interactive backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bathyplan.survey.loop import SurveyResult  # noqa: E402
+from bathyplan.world.scenarios import Scenario  # noqa: E402
+
+
+def _window(scenario: Scenario, margin: float) -> tuple[slice, slice, list[float]]:
+    bathy = scenario.bathymetry
+    x0, y0, x1, y1 = scenario.area.bounds
+    c = bathy.cell_size
+    ny, nx = bathy.shape
+    j0, j1 = max(0, int((x0 - margin) / c)), min(nx, int(np.ceil((x1 + margin) / c)))
+    i0, i1 = max(0, int((y0 - margin) / c)), min(ny, int(np.ceil((y1 + margin) / c)))
+    return slice(i0, i1), slice(j0, j1), [j0 * c, j1 * c, i0 * c, i1 * c]
+
+
+def survey_figure(result: SurveyResult, scenario: Scenario, planner: str, path: Path) -> None:
+    """Two panels on the ground truth: the true and estimated paths; the swath footprint."""
+    rows, cols, extent = _window(scenario, margin=30.0)
+    elevation = scenario.bathymetry.elevation[rows, cols]
+    boundary = np.asarray([*scenario.area.vertices, scenario.area.vertices[0]])
+    traj = result.trajectory
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.5), sharex=True, sharey=True)
+    for ax in axes:
+        image = ax.imshow(elevation, origin="lower", extent=extent, cmap="viridis",
+                          interpolation="nearest")
+        ax.plot(boundary[:, 0], boundary[:, 1], color="red", lw=1.5, label="survey area")
+        ax.plot(scenario.start.x, scenario.start.y, "o", color="red", ms=6, label="start")
+        ax.set_xlabel("x east (m, local frame)")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel("y north (m, local frame)")
+    axes[0].plot(traj["true_x"], traj["true_y"], color="black", lw=0.9, label="true path")
+    axes[0].plot(traj["est_x"], traj["est_y"], color="orange", lw=0.7, ls="--",
+                 label="estimated path")
+    axes[0].set_title(f"ground truth and path: {result.distance:,.0f} m, "
+                      f"{len(result.beams):,} beams", fontsize=10)
+    if result.coverage_grid.size:
+        covered = result.coverage_grid[rows, cols]
+        overlay = np.zeros((*covered.shape, 4))
+        overlay[covered] = (1.0, 1.0, 1.0, 0.55)
+        axes[1].imshow(overlay, origin="lower", extent=extent, interpolation="nearest")
+    axes[1].plot([], [], "s", color=(1, 1, 1, 0.8), mec="grey", label="swath footprint")
+    axes[1].set_title(f"swath footprint: coverage {100 * result.coverage:.2f} %", fontsize=10)
+    for ax in axes:
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    fig.colorbar(image, ax=axes, shrink=0.8, label="elevation (m, positive up)")
+    fig.suptitle(f"{scenario.name} — {planner} ({result.end_reason})", fontsize=11)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

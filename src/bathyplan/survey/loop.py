@@ -1,0 +1,227 @@
+"""The survey loop: drives the vehicle along the planner's paths on a simulated clock.
+
+Time advances in whole pings (``1 / ping_rate`` s, ``speed / ping_rate`` m). The loop works in
+vectorised chunks of pings: it samples the estimated poses along the current path, propagates the
+navigation drift, casts the pings against the ground truth from the true poses and stores the
+beams. When less than ``replan_distance`` of path remains it asks the planner for the next path,
+which starts at the end pose of the current one, so the vehicle never stops and the path has no
+gap. The survey ends when the planner has no more paths or the distance budget is spent.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from bathyplan.config import RunConfig
+from bathyplan.planners.base import Planner, PlanningContext
+from bathyplan.survey.coverage import CoverageTracker
+from bathyplan.world.navigation import DriftSimulator
+from bathyplan.world.scenarios import Scenario
+from bathyplan.world.sonar import Beams, BeamStore, Multibeam
+from bathyplan.world.vehicle import DubinsPath
+
+TRAJECTORY_FIELDS = (
+    "time", "distance", "beams",
+    "est_x", "est_y", "est_yaw", "true_x", "true_y", "true_yaw",
+    "cov_xx", "cov_xy", "cov_yy", "cov_yawyaw",
+)
+
+
+@dataclass
+class ChunkEvent:
+    """What one chunk of pings produced, for observers (the online map, metrics).
+
+    Attributes:
+        beams: the chunk's new beams.
+        time: simulated time at the end of the chunk, s.
+        distance: distance travelled at the end of the chunk, m.
+        duration: simulated seconds the chunk spans.
+    """
+
+    beams: Beams
+    time: float
+    distance: float
+    duration: float
+
+
+@dataclass
+class SurveyResult:
+    """Everything a survey produced.
+
+    Attributes:
+        trajectory: arrays keyed by :data:`TRAJECTORY_FIELDS`, at the trajectory rate.
+        beams: all stored beams.
+        plans: each plan's record, in order, with the time and distance it was made at.
+        paths: the planned paths, in order.
+        distance, duration: distance travelled (m) and simulated time (s).
+        coverage: final share of area cells swept by a swath.
+        end_reason: ``"pattern complete"`` or ``"budget reached"``.
+        wall_time: seconds the simulation took.
+    """
+
+    trajectory: dict[str, np.ndarray]
+    beams: BeamStore
+    plans: list[dict[str, Any]]
+    paths: list[DubinsPath]
+    distance: float
+    duration: float
+    coverage: float
+    end_reason: str
+    wall_time: float
+    coverage_grid: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0), bool))
+
+
+class _TrajectoryLog:
+    def __init__(self) -> None:
+        self.rows: dict[str, list[np.ndarray]] = {name: [] for name in TRAJECTORY_FIELDS}
+
+    def add(self, **columns: np.ndarray) -> None:
+        for name, values in columns.items():
+            self.rows[name].append(np.asarray(values))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {name: (np.concatenate(parts) if parts else np.zeros(0))
+                for name, parts in self.rows.items()}
+
+
+def run_survey(
+    scenario: Scenario,
+    planner: Planner,
+    config: RunConfig,
+    progress: bool = False,
+    expected_distance: float | None = None,
+    observers: list[Callable[[ChunkEvent], None]] | None = None,
+) -> SurveyResult:
+    """Simulate a survey.
+
+    Args:
+        scenario: seabed, area and start pose.
+        planner: proposes the paths.
+        config: vehicle, sonar, drift and loop settings; ``config.survey.seed`` seeds everything.
+        progress: show a progress bar on stderr.
+        expected_distance: the progress bar's total, m (default: the budget, if any).
+        observers: called after every chunk of pings with its :class:`ChunkEvent`.
+
+    Returns:
+        The survey's trajectories, beams, plans and summary numbers.
+    """
+    wall_start = time.perf_counter()
+    cfg = config.survey
+    rng = np.random.default_rng(cfg.seed)
+    dt = 1.0 / config.sonar.ping_rate
+    ds = config.vehicle.speed * dt
+    budget = math.inf if cfg.budget is None else cfg.budget
+    budget_pings = math.inf if cfg.budget is None else math.ceil(cfg.budget / ds - 1e-9)
+    chunk_pings = max(1, round(cfg.chunk_duration * config.sonar.ping_rate))
+    trajectory_stride = max(1, round(config.sonar.ping_rate / cfg.trajectory_rate))
+
+    drift = DriftSimulator(config.navigation, config.vehicle.speed, rng)
+    sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth, rng)
+    store = BeamStore()
+    coverage = CoverageTracker(scenario.bathymetry, scenario.area, ds)
+    log = _TrajectoryLog()
+    plans: list[dict[str, Any]] = []
+    paths: list[DubinsPath] = []
+    observers = observers or []
+
+    pings_done = 0
+    sim_time = 0.0
+
+    def request_plan(start_pose) -> DubinsPath | None:
+        context = PlanningContext(start=start_pose, area=scenario.area, distance=pings_done * ds,
+                                  time=sim_time, remaining_budget=budget - pings_done * ds)
+        t0 = time.perf_counter()
+        plan = planner.plan(context)
+        elapsed = time.perf_counter() - t0
+        if plan is None:
+            return None
+        record = {"index": len(plans), "time": round(sim_time, 3),
+                  "distance": round(pings_done * ds, 3),
+                  "start": [round(v, 4) for v in (start_pose.x, start_pose.y, start_pose.yaw)],
+                  "path_length": round(plan.path.length, 3), **plan.record}
+        if cfg.clock == "wall":
+            record["planner_wall_s"] = round(elapsed, 4)
+        plans.append(record)
+        paths.append(plan.path)
+        return plan.path
+
+    current = request_plan(scenario.start)
+    if current is None:
+        raise RuntimeError(f"planner {planner.name!r} returned no path from the start pose")
+    pending: DubinsPath | None = None
+    planner_done = False
+    s_on_path = 0.0
+    end_reason = "pattern complete"
+    total = expected_distance or cfg.budget
+    bar = tqdm(total=round(total) if total else None, unit="m", disable=not progress,
+               desc=f"{planner.name} survey", dynamic_ncols=True,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} m "
+                          "[{elapsed}<{remaining}{postfix}]")
+    try:
+        while True:
+            remaining_on_path = current.length - s_on_path
+            if pending is None and not planner_done and remaining_on_path <= cfg.replan_distance:
+                pending = request_plan(current.end)
+                planner_done = pending is None
+            if remaining_on_path <= 1e-9:
+                if pending is None:
+                    break
+                s_on_path -= current.length
+                current, pending = pending, None
+                continue
+            pings_to_end = math.ceil((remaining_on_path - 1e-9) / ds)
+            pings_to_replan = (math.ceil((remaining_on_path - cfg.replan_distance) / ds)
+                               if pending is None and not planner_done else math.inf)
+            n = int(min(chunk_pings, pings_to_end, max(pings_to_replan, 1),
+                        budget_pings - pings_done))
+            if n <= 0:
+                end_reason = "budget reached"
+                break
+            s = s_on_path + ds * np.arange(n)
+            navigation = drift.propagate(current.sample(s), dt)
+            beams = sonar.ping(navigation)
+            store.append(beams)
+            coverage.add(beams.true_xy, beams.pings)
+
+            ping_ids = pings_done + np.arange(n)
+            keep = ping_ids % trajectory_stride == 0
+            if keep.any():
+                cov = navigation.covariance[keep]
+                beams_before = np.searchsorted(beams.pings, np.nonzero(keep)[0])
+                log.add(time=ping_ids[keep] * dt, distance=ping_ids[keep] * ds,
+                        beams=len(store) - len(beams) + beams_before,
+                        est_x=navigation.estimated[keep, 0], est_y=navigation.estimated[keep, 1],
+                        est_yaw=navigation.estimated[keep, 2], true_x=navigation.true[keep, 0],
+                        true_y=navigation.true[keep, 1], true_yaw=navigation.true[keep, 2],
+                        cov_xx=cov[:, 0, 0], cov_xy=cov[:, 0, 1], cov_yy=cov[:, 1, 1],
+                        cov_yawyaw=cov[:, 2, 2])
+            pings_done += n
+            sim_time = pings_done * dt
+            s_on_path += n * ds
+            event = ChunkEvent(beams, sim_time, pings_done * ds, n * dt)
+            for observer in observers:
+                observer(event)
+            if bar.total is not None and bar.n + n * ds > bar.total:
+                bar.total = math.ceil(bar.n + n * ds)
+            bar.update(n * ds)
+            bar.set_postfix_str(f"beams {len(store):,} cov {100 * coverage.fraction:.1f}%",
+                                refresh=False)
+            if pings_done >= budget_pings:
+                end_reason = "budget reached"
+                break
+    finally:
+        bar.close()
+
+    return SurveyResult(
+        trajectory=log.arrays(), beams=store, plans=plans, paths=paths,
+        distance=pings_done * ds, duration=sim_time, coverage=coverage.fraction,
+        end_reason=end_reason, wall_time=time.perf_counter() - wall_start,
+        coverage_grid=coverage.covered & coverage.area_mask,
+    )

@@ -1,0 +1,1 @@
+"""The simulated world: seabed, survey area, vehicle, navigation and sonar."""

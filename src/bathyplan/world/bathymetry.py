@@ -1,0 +1,151 @@
+"""The ground-truth seabed: a regular elevation grid with a georeference.
+
+Frames. Every computation happens in the grid's *local frame*: x east and y north in metres from
+the grid's outer south-west corner. The georeference maps it to the grid's projected coordinate
+reference system (easting = origin_easting + x, northing = origin_northing + y). Keeping the
+numbers small avoids the float32 rounding of raw UTM coordinates (a northing of 4.8e6 m has only
+0.5 m resolution in float32).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bathyplan.errors import DataError
+
+
+@dataclass(frozen=True)
+class GeoReference:
+    """Where the local frame sits in the grid's projected CRS.
+
+    Attributes:
+        origin_easting: easting of the grid's outer south-west corner, in CRS units (m).
+        origin_northing: northing of the grid's outer south-west corner.
+        crs_wkt: the CRS as WKT, or ``None`` when the source has none (a plain local grid).
+    """
+
+    origin_easting: float = 0.0
+    origin_northing: float = 0.0
+    crs_wkt: str | None = None
+
+    def to_projected(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Local (x, y) to projected (easting, northing), in float64."""
+        return (np.asarray(x, np.float64) + self.origin_easting,
+                np.asarray(y, np.float64) + self.origin_northing)
+
+    def to_local(self, easting: np.ndarray, northing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Projected (easting, northing) to local (x, y), in float64."""
+        return (np.asarray(easting, np.float64) - self.origin_easting,
+                np.asarray(northing, np.float64) - self.origin_northing)
+
+
+class Bathymetry:
+    """A regular elevation grid (metres, positive up) with no-data cells as NaN.
+
+    ``elevation[i, j]`` is the cell whose centre lies at local
+    ``x = (j + 0.5) * cell_size``, ``y = (i + 0.5) * cell_size``: row 0 is the SOUTH edge.
+
+    Args:
+        elevation: (ny, nx) elevations in metres, positive up; NaN where there is no data.
+        cell_size: cell edge length in metres.
+        georef: the grid's georeference.
+        name: a label for messages and figures.
+    """
+
+    def __init__(
+        self,
+        elevation: np.ndarray,
+        cell_size: float,
+        georef: GeoReference | None = None,
+        name: str = "bathymetry",
+    ) -> None:
+        elevation = np.asarray(elevation, dtype=np.float32)
+        if elevation.ndim != 2 or min(elevation.shape) < 2:
+            raise DataError(f"{name}: the elevation grid must be 2-D with at least 2x2 cells, "
+                            f"got shape {elevation.shape}")
+        if not (np.isfinite(cell_size) and cell_size > 0):
+            raise DataError(f"{name}: cell size must be positive, got {cell_size!r}")
+        elevation = np.where(np.isfinite(elevation), elevation, np.nan).astype(np.float32)
+        if not np.isfinite(elevation).any():
+            raise DataError(f"{name}: the grid holds no valid elevation")
+        self.elevation = elevation
+        self.cell_size = float(cell_size)
+        self.georef = georef or GeoReference()
+        self.name = name
+        self._flat = np.ascontiguousarray(elevation, dtype=np.float64).ravel()
+
+    # --- geometry -------------------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx) = (rows, columns)."""
+        return self.elevation.shape  # type: ignore[return-value]
+
+    @property
+    def width(self) -> float:
+        """East-west extent of the grid in m."""
+        return self.shape[1] * self.cell_size
+
+    @property
+    def height(self) -> float:
+        """South-north extent of the grid in m."""
+        return self.shape[0] * self.cell_size
+
+    @property
+    def nodata_mask(self) -> np.ndarray:
+        """(ny, nx) boolean, True where the grid has no data."""
+        return np.isnan(self.elevation)
+
+    @property
+    def elevation_range(self) -> tuple[float, float]:
+        """(lowest, highest) valid elevation in m."""
+        return float(np.nanmin(self.elevation)), float(np.nanmax(self.elevation))
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Local x of the columns (nx,) and y of the rows (ny,) at cell centres."""
+        ny, nx = self.shape
+        return ((np.arange(nx) + 0.5) * self.cell_size, (np.arange(ny) + 0.5) * self.cell_size)
+
+    def north_up(self) -> np.ndarray:
+        """The elevation grid with row 0 at the NORTH edge (image and GeoTIFF order)."""
+        return self.elevation[::-1]
+
+    # --- sampling -------------------------------------------------------------------------
+    def sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear interpolation of the elevation at local points.
+
+        Between the outermost cell centres and the grid's outer edge the value is held from the
+        nearest centres. Points outside the grid, or whose interpolation touches a no-data cell,
+        give NaN.
+
+        Args:
+            x, y: local coordinates in m, any (matching) shape.
+
+        Returns:
+            Elevations in m (float64), the shape of ``x``.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        ny, nx = self.shape
+        u = x / self.cell_size - 0.5
+        v = y / self.cell_size - 0.5
+        outside = (x < 0) | (y < 0) | (x > self.width) | (y > self.height) | ~np.isfinite(u + v)
+        u = np.clip(np.nan_to_num(u), 0.0, nx - 1.0)
+        v = np.clip(np.nan_to_num(v), 0.0, ny - 1.0)
+        j0 = np.minimum(u.astype(np.intp), nx - 2)
+        i0 = np.minimum(v.astype(np.intp), ny - 2)
+        fu = u - j0
+        fv = v - i0
+        base = i0 * nx + j0
+        z00 = self._flat[base]
+        z01 = self._flat[base + 1]
+        z10 = self._flat[base + nx]
+        z11 = self._flat[base + nx + 1]
+        z = (z00 * (1 - fu) + z01 * fu) * (1 - fv) + (z10 * (1 - fu) + z11 * fu) * fv
+        z[outside] = np.nan
+        return z
+
+    def __repr__(self) -> str:
+        ny, nx = self.shape
+        return f"Bathymetry({self.name!r}, {ny}x{nx} cells of {self.cell_size} m)"

@@ -1,0 +1,339 @@
+"""Readers of bathymetry files, each returning a :class:`~bathyplan.world.bathymetry.Bathymetry`.
+
+Supported: BAG (HDF5, read with h5py, no GDAL needed), GeoTIFF (rasterio), netCDF and GMT grids
+(xarray), XYZ/CSV point clouds (binned onto a grid of a chosen cell size) and NumPy ``.npy``/
+``.npz`` arrays (with an explicit cell size). Every reader turns a missing, corrupt or unusable
+file into a :class:`~bathyplan.errors.DataError` with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from bathyplan.errors import DataError
+from bathyplan.world.bathymetry import Bathymetry, GeoReference
+
+BAG_NODATA = 1.0e6
+_XML_NS = {
+    "gmd": "http://www.isotc211.org/2005/gmd",
+    "gco": "http://www.isotc211.org/2005/gco",
+    "gml": "http://www.opengis.net/gml/3.2",
+    "gml31": "http://www.opengis.net/gml",
+}
+
+
+def load_bathymetry(
+    path: str | Path, cell_size: float | None = None, positive_down: bool = False
+) -> Bathymetry:
+    """Read any supported bathymetry file, choosing the reader by the file's extension.
+
+    Args:
+        path: the file.
+        cell_size: grid cell size in m; required for XYZ/CSV and for arrays that do not carry it.
+        positive_down: the file holds depths (positive down) rather than elevations; only for
+            formats that do not say so themselves (XYZ/CSV, NumPy).
+
+    Raises:
+        DataError: the file is missing, of an unknown format, corrupt, or lacks what is needed.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"bathymetry file not found: {path}")
+    suffix = path.suffix.lower()
+    readers: dict[str, Callable[[], Bathymetry]] = {
+        ".bag": lambda: load_bag(path),
+        ".tif": lambda: load_geotiff(path),
+        ".tiff": lambda: load_geotiff(path),
+        ".nc": lambda: load_netcdf(path),
+        ".nc4": lambda: load_netcdf(path),
+        ".grd": lambda: load_netcdf(path),
+        ".xyz": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
+        ".csv": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
+        ".txt": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
+        ".npy": lambda: load_numpy(path, cell_size, positive_down),
+        ".npz": lambda: load_numpy(path, cell_size, positive_down),
+    }
+    if suffix not in readers:
+        known = ", ".join(sorted(readers))
+        raise DataError(f"{path}: unknown bathymetry format {suffix or '(no extension)'!r}; "
+                        f"supported: {known}")
+    return readers[suffix]()
+
+
+def _need_cell_size(cell_size: float | None, path: Path) -> float:
+    if cell_size is None:
+        raise DataError(f"{path}: a point cloud needs a grid cell size (--cell-size METRES)")
+    if not (np.isfinite(cell_size) and cell_size > 0):
+        raise DataError(f"cell size must be positive, got {cell_size!r}")
+    return float(cell_size)
+
+
+# --- BAG ------------------------------------------------------------------------------------
+def load_bag(path: str | Path) -> Bathymetry:
+    """Read a BAG file's elevation layer and georeference with h5py.
+
+    The elevation dataset stores row 0 at the south edge, which is already our order. The
+    georeference comes from the ISO 19115 XML in ``BAG_root/metadata``: the corner points give the
+    south-west cell centre, the dimension resolution the cell size, the reference system the CRS.
+    """
+    import h5py
+
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as bag:
+            if "BAG_root/elevation" not in bag:
+                raise DataError(f"{path}: not a BAG file (no BAG_root/elevation)")
+            elevation = np.asarray(bag["BAG_root/elevation"][()], dtype=np.float32)
+            metadata = bag["BAG_root/metadata"][()] if "BAG_root/metadata" in bag else None
+    except DataError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"{path}: cannot read as BAG/HDF5 ({exc})") from None
+    if metadata is None:
+        raise DataError(f"{path}: BAG without metadata: no georeference")
+    xml_text = _bag_xml(metadata)
+    sw_east, sw_north, cell_size, crs = _parse_bag_metadata(xml_text, path)
+    elevation[elevation >= BAG_NODATA * 0.99] = np.nan
+    georef = GeoReference(sw_east - cell_size / 2, sw_north - cell_size / 2, crs)
+    return Bathymetry(elevation, cell_size, georef, name=path.stem)
+
+
+def _bag_xml(metadata: np.ndarray) -> str:
+    raw = np.asarray(metadata)
+    data = b"".join(raw.ravel().tolist()) if raw.dtype.kind == "S" else raw.tobytes()
+    return data.decode("utf-8", errors="replace").rstrip("\x00")
+
+
+def _parse_bag_metadata(xml_text: str, path: Path) -> tuple[float, float, float, str | None]:
+    try:
+        root = ET.fromstring(xml_text)
+    except ET.ParseError as exc:
+        raise DataError(f"{path}: BAG metadata is not valid XML ({exc})") from None
+    coords = None
+    for ns in ("gml", "gml31"):
+        node = root.find(f".//gmd:cornerPoints//{ns}:coordinates", _XML_NS)
+        if node is not None and node.text:
+            coords = node.text
+            break
+    if coords is None:
+        raise DataError(f"{path}: BAG metadata has no corner points")
+    try:
+        sw = [float(v) for v in coords.split()[0].split(",")]
+    except ValueError:
+        raise DataError(f"{path}: unreadable BAG corner points {coords!r}") from None
+    resolutions = [
+        float(node.text)
+        for node in root.findall(".//gmd:axisDimensionProperties//gmd:resolution/gco:Measure",
+                                 _XML_NS)
+        if node.text
+    ]
+    if not resolutions:
+        raise DataError(f"{path}: BAG metadata has no grid resolution")
+    if max(resolutions) - min(resolutions) > 1e-9 * max(resolutions):
+        raise DataError(f"{path}: non-square BAG cells {resolutions} are not supported")
+    crs = None
+    for ident in root.findall(".//gmd:referenceSystemInfo//gmd:RS_Identifier", _XML_NS):
+        code = ident.find("gmd:code/gco:CharacterString", _XML_NS)
+        space = ident.find("gmd:codeSpace/gco:CharacterString", _XML_NS)
+        if code is None or not code.text:
+            continue
+        text, kind = code.text.strip(), (space.text or "").strip().upper() if space is not None else ""
+        if kind == "EPSG" and text.isdigit():
+            crs = f"EPSG:{text}"
+            break
+        if text.startswith(("PROJCS", "PROJCRS", "GEOGCS", "COMPD_CS")):
+            crs = text
+            break
+    return sw[0], sw[1], resolutions[0], crs
+
+
+# --- GeoTIFF --------------------------------------------------------------------------------
+def load_geotiff(path: str | Path) -> Bathymetry:
+    """Read band 1 of a north-up GeoTIFF with rasterio (no-data cells become NaN)."""
+    import rasterio
+    from rasterio.errors import RasterioIOError
+
+    path = Path(path)
+    try:
+        with rasterio.open(path) as ds:
+            band = ds.read(1, masked=True)
+            transform, crs = ds.transform, ds.crs
+    except RasterioIOError as exc:
+        raise DataError(f"{path}: cannot read as GeoTIFF ({exc})") from None
+    if transform.b != 0 or transform.d != 0 or transform.e >= 0:
+        raise DataError(f"{path}: only north-up, axis-aligned rasters are supported")
+    if abs(abs(transform.a) - abs(transform.e)) > 1e-9 * abs(transform.a):
+        raise DataError(f"{path}: non-square cells {transform.a} x {-transform.e} are not supported")
+    elevation = np.ma.filled(band.astype(np.float32), np.nan)[::-1]
+    cell = float(transform.a)
+    origin_north = float(transform.f + transform.e * band.shape[0])
+    georef = GeoReference(float(transform.c), origin_north, crs.to_wkt() if crs else None)
+    return Bathymetry(elevation, cell, georef, name=path.stem)
+
+
+# --- netCDF / GMT ---------------------------------------------------------------------------
+_ELEVATION_NAMES = ("elevation", "z", "depth", "Band1", "height", "topo", "bathymetry")
+_X_NAMES = ("x", "lon", "longitude", "easting", "e")
+_Y_NAMES = ("y", "lat", "latitude", "northing", "n")
+
+
+def load_netcdf(path: str | Path) -> Bathymetry:
+    """Read a regular 2-D grid from a netCDF or GMT ``.grd`` file with xarray.
+
+    The grid variable is the first of ``elevation, z, depth, Band1, height, topo, bathymetry``
+    found (else the only 2-D variable); coordinates are taken as cell centres. A variable named
+    ``depth`` or with ``positive = "down"`` is negated into elevations. The CRS comes from a
+    ``crs``/``spatial_ref`` variable's ``crs_wkt`` or ``spatial_ref`` attribute when present.
+    """
+    import xarray as xr
+
+    path = Path(path)
+    try:
+        ds = xr.open_dataset(path)
+    except Exception as exc:  # xarray raises many types for unreadable files
+        raise DataError(f"{path}: cannot read as netCDF ({type(exc).__name__}: {exc})") from None
+    with ds:
+        var_name = next((n for n in _ELEVATION_NAMES if n in ds.data_vars), None)
+        if var_name is None:
+            grids = [n for n, v in ds.data_vars.items() if v.ndim == 2]
+            if len(grids) != 1:
+                raise DataError(f"{path}: cannot tell which variable is the elevation grid")
+            var_name = grids[0]
+        var = ds[var_name]
+        if var.ndim != 2:
+            raise DataError(f"{path}: variable {var_name!r} is not 2-D")
+        ydim, xdim = var.dims
+        if ydim.lower() not in _Y_NAMES and xdim.lower() in _Y_NAMES:
+            var = var.transpose()
+            ydim, xdim = xdim, ydim
+        xs = np.asarray(var[xdim].values, dtype=np.float64)
+        ys = np.asarray(var[ydim].values, dtype=np.float64)
+        values = np.asarray(var.values, dtype=np.float32)
+        positive_down = var_name == "depth" or str(var.attrs.get("positive", "")).lower() == "down"
+        crs = None
+        for name in ("crs", "spatial_ref"):
+            if name in ds.variables:
+                attrs = ds[name].attrs
+                crs = attrs.get("crs_wkt") or attrs.get("spatial_ref")
+                break
+    if ys[0] > ys[-1]:
+        ys, values = ys[::-1], values[::-1]
+    if xs[0] > xs[-1]:
+        xs, values = xs[::-1], values[:, ::-1]
+    cell = _regular_spacing(xs, path, "x")
+    if abs(_regular_spacing(ys, path, "y") - cell) > 1e-6 * cell:
+        raise DataError(f"{path}: non-square cells are not supported")
+    if positive_down:
+        values = -values
+    georef = GeoReference(xs[0] - cell / 2, ys[0] - cell / 2, crs)
+    return Bathymetry(values, cell, georef, name=path.stem)
+
+
+def _regular_spacing(coords: np.ndarray, path: Path, axis: str) -> float:
+    steps = np.diff(coords)
+    if steps.size == 0 or not np.allclose(steps, steps[0], rtol=1e-6, atol=0):
+        raise DataError(f"{path}: the {axis} coordinates are not regularly spaced")
+    return float(steps[0])
+
+
+# --- XYZ / CSV ------------------------------------------------------------------------------
+def load_xyz(path: str | Path, cell_size: float, positive_down: bool = False) -> Bathymetry:
+    """Bin an x, y, z point cloud (projected metres) onto a grid by the mean of each cell.
+
+    Columns may be separated by commas, semicolons, tabs or spaces; a header line is skipped.
+    Cells without points are no-data. The grid's south-west corner is the points' minimum
+    rounded down to a multiple of the cell size.
+    """
+    path = Path(path)
+    points = _read_points(path)
+    if points.shape[0] < 4:
+        raise DataError(f"{path}: fewer than 4 points")
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    if positive_down:
+        z = -z
+    x0 = np.floor(x.min() / cell_size) * cell_size
+    y0 = np.floor(y.min() / cell_size) * cell_size
+    j = np.floor((x - x0) / cell_size).astype(np.intp)
+    i = np.floor((y - y0) / cell_size).astype(np.intp)
+    nx, ny = int(j.max()) + 1, int(i.max()) + 1
+    if nx * ny > 50_000_000:
+        raise DataError(f"{path}: {nx} x {ny} cells at {cell_size} m is too large; "
+                        f"choose a larger cell size")
+    nx, ny = max(nx, 2), max(ny, 2)
+    flat = i * nx + j
+    sums = np.bincount(flat, weights=z, minlength=nx * ny)
+    counts = np.bincount(flat, minlength=nx * ny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grid = np.where(counts > 0, sums / counts, np.nan).reshape(ny, nx)
+    return Bathymetry(grid, cell_size, GeoReference(x0, y0, None), name=path.stem)
+
+
+def _read_points(path: Path) -> np.ndarray:
+    try:
+        text = path.read_text(errors="strict")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read as a text point cloud ({exc})") from None
+    rows = []
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = line.replace(",", " ").replace(";", " ").split()
+        try:
+            rows.append([float(v) for v in fields[:3]])
+        except ValueError:
+            if rows:  # a header is allowed only before the data
+                raise DataError(f"{path}:{line_no}: not a number in {line!r}") from None
+            continue
+        if len(rows[-1]) < 3:
+            raise DataError(f"{path}:{line_no}: expected x, y, z columns")
+    points = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(points).all():
+        raise DataError(f"{path}: non-finite coordinates")
+    return points
+
+
+# --- NumPy ----------------------------------------------------------------------------------
+def load_numpy(
+    path: str | Path, cell_size: float | None = None, positive_down: bool = False
+) -> Bathymetry:
+    """Read an elevation array from ``.npy`` or ``.npz``, in north-up (image) row order.
+
+    An ``.npz`` holds ``elevation`` (or a single array) and may hold ``cell_size``,
+    ``origin_easting``, ``origin_northing`` and ``crs_wkt``; an explicit ``cell_size`` argument
+    wins. One of the two must give the cell size.
+    """
+    path = Path(path)
+    meta: dict[str, object] = {}
+    try:
+        if path.suffix.lower() == ".npz":
+            with np.load(path, allow_pickle=False) as archive:
+                keys = list(archive.keys())
+                key = "elevation" if "elevation" in keys else (keys[0] if len(keys) == 1 else None)
+                if key is None:
+                    raise DataError(f"{path}: no 'elevation' array among {keys}")
+                grid = archive[key]
+                meta = {k: archive[k].item() for k in keys if k != key and archive[k].size == 1}
+                if "crs_wkt" in keys:
+                    meta["crs_wkt"] = str(archive["crs_wkt"])
+        else:
+            grid = np.load(path, allow_pickle=False)
+    except DataError:
+        raise
+    except (OSError, ValueError, EOFError) as exc:
+        raise DataError(f"{path}: cannot read as NumPy data ({exc})") from None
+    size = cell_size if cell_size is not None else meta.get("cell_size")
+    if size is None:
+        raise DataError(f"{path}: give the cell size (--cell-size METRES) or store 'cell_size'")
+    size = _need_cell_size(float(size), path)  # type: ignore[arg-type]
+    grid = np.asarray(grid, dtype=np.float32)[::-1]
+    if positive_down:
+        grid = -grid
+    georef = GeoReference(float(meta.get("origin_easting", 0.0)),  # type: ignore[arg-type]
+                          float(meta.get("origin_northing", 0.0)),  # type: ignore[arg-type]
+                          meta.get("crs_wkt") or None)  # type: ignore[arg-type]
+    return Bathymetry(grid, size, georef, name=path.stem)
