@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from bathyplan.survey.loop import SurveyResult  # noqa: E402
-from bathyplan.world.scenarios import Scenario  # noqa: E402
+from bathyplan.survey.loop import SurveyResult
+from bathyplan.world.scenarios import Scenario
 
 
 def _window(scenario: Scenario, margin: float) -> tuple[slice, slice, list[float]]:

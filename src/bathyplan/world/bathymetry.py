@@ -143,8 +143,7 @@ class Bathymetry:
         z10 = self._flat[base + nx]
         z11 = self._flat[base + nx + 1]
         z = (z00 * (1 - fu) + z01 * fu) * (1 - fv) + (z10 * (1 - fu) + z11 * fu) * fv
-        z[outside] = np.nan
-        return z
+        return np.where(outside, np.nan, z)
 
     def __repr__(self) -> str:
         ny, nx = self.shape

@@ -1,0 +1,36 @@
+"""Shared fixtures: the real sh2007 grid (from the data cache) and small configurations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bathyplan.config import NavigationConfig, RunConfig, SonarConfig, SurveyConfig
+from bathyplan.world import datacache
+from bathyplan.world.loaders import load_bag
+
+
+@pytest.fixture(scope="session")
+def sh2007_path() -> Path:
+    """sh2007.bag from the data cache ($BATHYPLAN_DATA; the Makefile points it at ../shared)."""
+    return datacache.fetch(datacache.SH2007)
+
+
+@pytest.fixture(scope="session")
+def sh2007(sh2007_path):
+    return load_bag(sh2007_path)
+
+
+@pytest.fixture
+def fast_config() -> RunConfig:
+    """A light sonar (16 beams at 4 Hz) so that whole surveys take a second or two."""
+    return RunConfig(sonar=SonarConfig(n_beams=16, ping_rate=4.0),
+                     survey=SurveyConfig(seed=0, chunk_duration=30.0))
+
+
+@pytest.fixture
+def exact_config() -> RunConfig:
+    """No drift and no range noise: beams fall exactly where the geometry says."""
+    return RunConfig(navigation=NavigationConfig(0.0, 0.0, 0.0, 0.0),
+                     sonar=SonarConfig(range_noise_std=0.0))

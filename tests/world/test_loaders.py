@@ -1,0 +1,136 @@
+from pathlib import Path
+
+import hyo2.bag
+import numpy as np
+import pytest
+import rasterio
+import xarray as xr
+from rasterio.transform import from_origin
+
+from bathyplan.errors import DataError
+from bathyplan.world.loaders import load_bag, load_bathymetry
+
+SAMPLES = Path(hyo2.bag.__file__).parent / "samples"
+
+
+def test_sh2007_shape_cell_and_georeference(sh2007):
+    assert sh2007.shape == (1246, 841)
+    assert sh2007.cell_size == 0.5
+    assert sh2007.georef.origin_easting == pytest.approx(360972.75)
+    assert sh2007.georef.origin_northing == pytest.approx(4769371.75)
+    assert sh2007.georef.origin_northing + sh2007.height == pytest.approx(4769994.75)
+    assert "32619" in sh2007.georef.crs_wkt
+
+
+def test_sh2007_known_cells(sh2007):
+    # Values of the HDF5 dataset (row 0 = south), no-data 1e6 at the corners.
+    assert np.isnan(sh2007.elevation[0, 0]) and np.isnan(sh2007.elevation[1245, 840])
+    assert sh2007.elevation[600, 400] == pytest.approx(-12.546537, abs=1e-5)
+    assert sh2007.elevation[148, 220] == pytest.approx(-12.854558, abs=1e-5)
+    assert sh2007.elevation[1100, 700] == pytest.approx(-14.759754, abs=1e-5)
+    assert int(np.isfinite(sh2007.elevation).sum()) == 721704
+    low, high = sh2007.elevation_range
+    assert -19.6 < low < -19.4 and -9.6 < high < -9.4
+    # Sampling at a cell centre returns the cell.
+    x, y = (400 + 0.5) * 0.5, (600 + 0.5) * 0.5
+    assert sh2007.sample(x, y) == pytest.approx(-12.546537, abs=1e-5)
+
+
+@pytest.mark.parametrize("name", ["sh2007", "bdb_01", "bdb_02"])
+def test_bag_loader_matches_gdal(name, sh2007_path):
+    path = sh2007_path if name == "sh2007" else SAMPLES / f"{name}.bag"
+    ours = load_bag(path)
+    with rasterio.open(path) as ds:
+        gdal = ds.read(1).astype(np.float64)[::-1]  # GDAL is north-up; ours is south-up
+        gdal[gdal >= 1e6 * 0.99] = np.nan
+        transform = ds.transform
+    np.testing.assert_array_equal(np.isnan(ours.elevation), np.isnan(gdal))
+    np.testing.assert_allclose(ours.elevation, gdal, equal_nan=True)
+    assert ours.cell_size == pytest.approx(transform.a)
+    assert ours.georef.origin_easting == pytest.approx(transform.c)
+    assert ours.georef.origin_northing + ours.height == pytest.approx(transform.f)
+
+
+def test_corrupt_bag_is_refused():
+    with pytest.raises(DataError, match="cannot read as BAG"):
+        load_bathymetry(SAMPLES / "fake_00.bag")
+
+
+def _grid():
+    y, x = np.mgrid[0:20, 0:30]
+    return (-15.0 + 0.01 * x - 0.02 * y).astype(np.float32)  # row 0 = south
+
+
+def test_geotiff_round_trip(tmp_path):
+    grid = _grid()
+    grid[3, 4] = -9999.0
+    path = tmp_path / "g.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=30, height=20, count=1, dtype="float32",
+                       crs="EPSG:32619", transform=from_origin(5000.0, 8010.0, 0.5, 0.5),
+                       nodata=-9999.0) as ds:
+        ds.write(grid[::-1], 1)
+    bathy = load_bathymetry(path)
+    assert bathy.shape == (20, 30) and bathy.cell_size == 0.5
+    assert bathy.georef.origin_easting == 5000.0 and bathy.georef.origin_northing == 8000.0
+    assert np.isnan(bathy.elevation[3, 4])
+    assert bathy.elevation[5, 7] == pytest.approx(grid[5, 7])
+    assert "32619" in bathy.georef.crs_wkt
+
+
+def test_netcdf_depth_positive_down(tmp_path):
+    grid = _grid()
+    xs = 100.0 + (np.arange(30) + 0.5) * 2.0
+    ys = 200.0 + (np.arange(20) + 0.5) * 2.0
+    ds = xr.Dataset({"depth": (("y", "x"), -grid[::-1])}, coords={"x": xs, "y": ys[::-1]})
+    path = tmp_path / "g.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    bathy = load_bathymetry(path)
+    assert bathy.cell_size == 2.0
+    assert bathy.georef.origin_easting == pytest.approx(100.0)
+    assert bathy.georef.origin_northing == pytest.approx(200.0)
+    np.testing.assert_allclose(bathy.elevation, grid)
+
+
+def test_xyz_points_are_binned_by_mean(tmp_path):
+    path = tmp_path / "p.xyz"
+    rows = ["easting,northing,elevation", "10.1,20.1,-5", "10.4,20.3,-7", "11.2,20.2,-8",
+            "10.2,21.4,-9", "11.9,21.9,-10"]
+    path.write_text("\n".join(rows))
+    bathy = load_bathymetry(path, cell_size=1.0)
+    assert bathy.shape == (2, 2)
+    assert bathy.georef.origin_easting == 10.0 and bathy.georef.origin_northing == 20.0
+    np.testing.assert_allclose(bathy.elevation, [[-6.0, -8.0], [-9.0, -10.0]])
+    depths = load_bathymetry(path, cell_size=1.0, positive_down=True)
+    np.testing.assert_allclose(depths.elevation, -bathy.elevation)
+
+
+def test_numpy_needs_a_cell_size(tmp_path):
+    path = tmp_path / "g.npy"
+    np.save(path, _grid()[::-1])
+    with pytest.raises(DataError, match="cell size"):
+        load_bathymetry(path)
+    np.testing.assert_allclose(load_bathymetry(path, cell_size=0.5).elevation, _grid())
+    npz = tmp_path / "g.npz"
+    np.savez(npz, elevation=_grid()[::-1], cell_size=0.25, origin_easting=7.0)
+    bathy = load_bathymetry(npz)
+    assert bathy.cell_size == 0.25 and bathy.georef.origin_easting == 7.0
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("missing.bag", None, "not found"),
+        ("survey.las", b"LASF", "unknown bathymetry format"),
+        ("broken.tif", b"not a tiff", "cannot read as GeoTIFF"),
+        ("broken.nc", b"garbage", "cannot read as netCDF"),
+        ("broken.xyz", b"1 2 3\n4 five 6\n", "not a number"),
+        ("broken.npy", b"nope", "cannot read as NumPy"),
+        ("empty.bag", b"", "cannot read as BAG"),
+    ],
+)
+def test_bad_files_raise_data_errors(tmp_path, name, content, message):
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(DataError, match=message):
+        load_bathymetry(path, cell_size=1.0)
