@@ -17,6 +17,7 @@ from typing import Any
 import tomli_w
 
 from bathyplan.errors import ConfigError
+from bathyplan.map.svgp import MapConfig
 
 
 def _require_positive(obj: object, *names: str) -> None:
@@ -158,6 +159,27 @@ class LawnmowerConfig:
 
 
 @dataclass(frozen=True)
+class MetricsConfig:
+    """Map evaluation during a survey (SPEC §5).
+
+    Attributes:
+        interval: distance between checkpoints of RMSE and coverage, m.
+        stride: evaluate every ``stride``-th ground-truth cell along each axis (1 = full
+            resolution).
+        save_checkpoints: write the map state at every checkpoint (for ``bathyplan evaluate``).
+    """
+
+    interval: float = 50.0
+    stride: int = 1
+    save_checkpoints: bool = True
+
+    def __post_init__(self) -> None:
+        _require_positive(self, "interval")
+        if not isinstance(self.stride, int) or self.stride < 1:
+            raise ConfigError(f"MetricsConfig.stride must be a positive integer, got {self.stride!r}")
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """Everything a survey run needs besides the scenario."""
 
@@ -166,6 +188,8 @@ class RunConfig:
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     survey: SurveyConfig = field(default_factory=SurveyConfig)
     lawnmower: LawnmowerConfig = field(default_factory=LawnmowerConfig)
+    map: MapConfig = field(default_factory=MapConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
 
     def replace(self, section: str, **changes: Any) -> RunConfig:
         """A copy with some values of one section changed (values of ``None`` are ignored,

@@ -14,9 +14,7 @@ from typing import Any
 
 from bathyplan.config import RunConfig, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
-from bathyplan.planners import PLANNERS, make_planner
-from bathyplan.survey.loop import run_survey
-from bathyplan.survey.outputs import write_run
+from bathyplan.planners import PLANNERS
 from bathyplan.world.area import SurveyArea, parse_area
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -45,8 +43,23 @@ def build_parser() -> argparse.ArgumentParser:
     survey.add_argument("--vehicle-depth", type=float, help="vehicle depth below surface, m (1)")
     survey.add_argument("--beams", type=int, help="MBES beams per ping (64)")
     survey.add_argument("--ping-rate", type=float, help="MBES pings per second (20)")
+    survey.add_argument("--device", help="torch device of the map (default cpu)")
+    survey.add_argument("--steps-per-second", type=float,
+                        help="map optimiser steps per simulated second (default 2)")
+    survey.add_argument("--inducing", type=int, help="map inducing points (default 250)")
+    survey.add_argument("--deterministic-inputs", action="store_true",
+                        help="train the map without uncertain inputs")
+    survey.add_argument("--metrics-interval", type=float, help="metrics every N metres (50)")
+    survey.add_argument("--stride", type=int, help="evaluate every N-th ground-truth cell (1)")
+    survey.add_argument("--no-map", action="store_true", help="simulate only; no map, no metrics")
     survey.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    survey.add_argument("--no-figure", action="store_true", help="skip the figure")
+    survey.add_argument("--no-figure", action="store_true", help="skip the figures")
+
+    evaluate = sub.add_parser("evaluate", help="recompute a run's metrics from its map checkpoints")
+    evaluate.add_argument("run_dir", type=Path)
+    evaluate.add_argument("--stride", type=int, default=1, help="every N-th ground-truth cell")
+    evaluate.add_argument("--every", type=int, default=1, help="use every N-th checkpoint")
+    evaluate.add_argument("--out", type=Path, help="CSV to write (default RUN_DIR/metrics_strideN.csv)")
 
     sub.add_parser("scenarios", help="list the named scenarios")
     return parser
@@ -60,7 +73,11 @@ def _resolve_config(args: argparse.Namespace, file_data: dict[str, Any]) -> RunC
     survey_changes: dict[str, Any] = {"seed": args.seed}
     if args.budget is not None:
         survey_changes["budget"] = args.budget
-    return config.replace("survey", **{k: v for k, v in survey_changes.items() if v is not None})
+    config = config.replace("survey", **{k: v for k, v in survey_changes.items() if v is not None})
+    config = config.replace("map", device=args.device, steps_per_second=args.steps_per_second,
+                            num_inducing=args.inducing,
+                            uncertain_inputs=False if args.deterministic_inputs else None)
+    return config.replace("metrics", interval=args.metrics_interval, stride=args.stride)
 
 
 def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int) -> Scenario:
@@ -89,30 +106,32 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
 
 
 def cmd_survey(args: argparse.Namespace) -> int:
+    from bathyplan.planners import make_planner
+    from bathyplan.survey.runner import run_to_folder
+
     file_data = read_toml(args.config) if args.config else {}
     config = _resolve_config(args, file_data)
     scenario = _resolve_scenario(args, file_data.get("scenario", {}), config.survey.seed)
     planner_name = args.planner or file_data.get("planner", {}).get("name", "lawnmower")
-    planner = make_planner(planner_name, scenario, config)
+    make_planner(planner_name, scenario, config)  # refuse an unknown planner before any work
     if args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out} exists and is not a folder")
-    expected = config.survey.budget
-    if expected is None and hasattr(planner, "pattern_length"):
-        expected = planner.pattern_length(scenario.start)
     print(f"bathyplan: {scenario.describe()}; planner {planner_name}", file=sys.stderr)
-    result = run_survey(scenario, planner, config, progress=not args.no_progress,
-                        expected_distance=expected)
-    resolved = {
-        "scenario": {"name": scenario.name, "source": scenario.source,
-                     "polygon": [list(v) for v in scenario.area.vertices],
-                     "start": [scenario.start.x, scenario.start.y, scenario.start.yaw]},
-        "planner": {"name": planner_name},
-        **config.to_dict(),
-    }
-    info = write_run(result, scenario, planner_name, resolved, args.out,
-                     figure=not args.no_figure)
-    print(f"bathyplan: {info['distance_m']:.0f} m, {info['beams']:,} beams, coverage "
-          f"{100 * info['coverage']:.2f} %, {info['end_reason']}; wrote {args.out}")
+    info = run_to_folder(scenario, planner_name, config, args.out, with_map=not args.no_map,
+                         progress=not args.no_progress, figures=not args.no_figure)
+    line = (f"bathyplan: {info['distance_m']:.0f} m, {info['beams']:,} beams, coverage "
+            f"{100 * info['coverage']:.2f} %")
+    if "rmse_final_m" in info:
+        line += f", RMSE {info['rmse0_m']:.3f} -> {info['rmse_final_m']:.3f} m"
+    print(f"{line}, {info['end_reason']}; wrote {args.out}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from bathyplan.survey.evaluate import evaluate_run
+
+    out = evaluate_run(args.run_dir, stride=args.stride, every=args.every, out=args.out)
+    print(f"bathyplan: wrote {out}")
     return 0
 
 
@@ -128,7 +147,7 @@ def cmd_scenarios(_: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
-    commands = {"survey": cmd_survey, "scenarios": cmd_scenarios}
+    commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate}
     try:
         return commands[args.command](args)
     except BathyplanError as exc:

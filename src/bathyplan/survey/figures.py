@@ -57,3 +57,59 @@ def survey_figure(result: SurveyResult, scenario: Scenario, planner: str, path: 
     fig.suptitle(f"{scenario.name} — {planner} ({result.end_reason})", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def map_figure(result: SurveyResult, scenario: Scenario, mean: np.ndarray, std: np.ndarray,
+               path: Path) -> None:
+    """Ground truth, map mean, map sigma and error, each with the true path."""
+    from bathyplan.survey.outputs import map_window
+
+    rows, cols = map_window(scenario)
+    c = scenario.bathymetry.cell_size
+    extent = [cols.start * c, cols.stop * c, rows.start * c, rows.stop * c]
+    truth = scenario.bathymetry.elevation[rows, cols].astype(float)
+    truth = np.where(np.isnan(mean), np.nan, truth)
+    error = mean - truth
+    vmin, vmax = np.nanpercentile(truth, [1, 99])
+    emax = max(float(np.nanpercentile(np.abs(error), 99)), 1e-3)
+    panels = [("ground truth (m)", truth, "viridis", vmin, vmax),
+              ("map mean (m)", mean, "viridis", vmin, vmax),
+              ("map σ (m)", std, "magma", 0.0, float(np.nanpercentile(std, 99))),
+              ("error: mean − truth (m)", error, "RdBu_r", -emax, emax)]
+    fig, axes = plt.subplots(1, 4, figsize=(18, 5.2), sharex=True, sharey=True)
+    traj = result.trajectory
+    for ax, (title, data, cmap, lo, hi) in zip(axes, panels, strict=True):
+        image = ax.imshow(data, origin="lower", extent=extent, cmap=cmap, vmin=lo, vmax=hi,
+                          interpolation="nearest")
+        ax.plot(traj["true_x"], traj["true_y"], color="black", lw=0.5, alpha=0.7)
+        ax.set_title(title, fontsize=10)
+        ax.set_aspect("equal")
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+        ax.set_xlabel("x east (m)")
+        fig.colorbar(image, ax=ax, shrink=0.75)
+    axes[0].set_ylabel("y north (m)")
+    rmse = float(np.sqrt(np.nanmean(error**2)))
+    fig.suptitle(f"{scenario.name}: SVGP-UI map after {result.distance:,.0f} m "
+                 f"(RMSE {rmse:.3f} m)", fontsize=11)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def rmse_figure(metrics: dict[str, np.ndarray], title: str, path: Path) -> None:
+    """RMSE and coverage against distance travelled."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(metrics["distance_m"], metrics["rmse_m"], color="tab:blue", lw=1.5, label="RMSE")
+    ax.set_xlabel("distance travelled (m)")
+    ax.set_ylabel("RMSE against ground truth (m)", color="tab:blue")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    twin = ax.twinx()
+    twin.plot(metrics["distance_m"], 100 * metrics["coverage"], color="tab:orange", lw=1,
+              ls="--", label="coverage")
+    twin.set_ylabel("coverage (%)", color="tab:orange")
+    twin.set_ylim(0, 105)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -43,12 +43,14 @@ class ChunkEvent:
         time: simulated time at the end of the chunk, s.
         distance: distance travelled at the end of the chunk, m.
         duration: simulated seconds the chunk spans.
+        coverage: share of the area swept so far.
     """
 
     beams: Beams
     time: float
     distance: float
     duration: float
+    coverage: float
 
 
 @dataclass
@@ -98,6 +100,8 @@ def run_survey(
     progress: bool = False,
     expected_distance: float | None = None,
     observers: list[Callable[[ChunkEvent], None]] | None = None,
+    stop_every: float | None = None,
+    map_snapshot: Callable[[], Any] | None = None,
 ) -> SurveyResult:
     """Simulate a survey.
 
@@ -108,6 +112,9 @@ def run_survey(
         progress: show a progress bar on stderr.
         expected_distance: the progress bar's total, m (default: the budget, if any).
         observers: called after every chunk of pings with its :class:`ChunkEvent`.
+        stop_every: chunks end at every multiple of this distance (m), so that observers see
+            the survey exactly at those distances (metric checkpoints).
+        map_snapshot: returns the frozen map handed to the planner with each request.
 
     Returns:
         The survey's trajectories, beams, plans and summary numbers.
@@ -136,7 +143,8 @@ def run_survey(
 
     def request_plan(start_pose) -> DubinsPath | None:
         context = PlanningContext(start=start_pose, area=scenario.area, distance=pings_done * ds,
-                                  time=sim_time, remaining_budget=budget - pings_done * ds)
+                                  time=sim_time, remaining_budget=budget - pings_done * ds,
+                                  map=map_snapshot() if map_snapshot else None)
         t0 = time.perf_counter()
         plan = planner.plan(context)
         elapsed = time.perf_counter() - t0
@@ -179,8 +187,12 @@ def run_survey(
             pings_to_end = math.ceil((remaining_on_path - 1e-9) / ds)
             pings_to_replan = (math.ceil((remaining_on_path - cfg.replan_distance) / ds)
                                if pending is None and not planner_done else math.inf)
+            pings_to_stop = math.inf
+            if stop_every:
+                next_stop = (math.floor(pings_done * ds / stop_every + 1e-9) + 1) * stop_every
+                pings_to_stop = max(1, math.ceil(next_stop / ds - 1e-9) - pings_done)
             n = int(min(chunk_pings, pings_to_end, max(pings_to_replan, 1),
-                        budget_pings - pings_done))
+                        budget_pings - pings_done, pings_to_stop))
             if n <= 0:
                 end_reason = "budget reached"
                 break
@@ -205,7 +217,7 @@ def run_survey(
             pings_done += n
             sim_time = pings_done * dt
             s_on_path += n * ds
-            event = ChunkEvent(beams, sim_time, pings_done * ds, n * dt)
+            event = ChunkEvent(beams, sim_time, pings_done * ds, n * dt, coverage.fraction)
             for observer in observers:
                 observer(event)
             if bar.total is not None and bar.n + n * ds > bar.total:

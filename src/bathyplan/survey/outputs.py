@@ -85,3 +85,60 @@ def write_run(
 
         survey_figure(result, scenario, planner, out / "survey.png")
     return info
+
+
+def map_window(scenario: Scenario) -> tuple[slice, slice]:
+    """Rows and columns of the ground-truth grid covering the area's bounding box."""
+    bathy = scenario.bathymetry
+    c = bathy.cell_size
+    x0, y0, x1, y1 = scenario.area.bounds
+    ny, nx = bathy.shape
+    cols = slice(max(0, int(np.floor(x0 / c))), min(nx, int(np.ceil(x1 / c))))
+    rows = slice(max(0, int(np.floor(y0 / c))), min(ny, int(np.ceil(y1 / c))))
+    return rows, cols
+
+
+def predict_window(online_map, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and sigma on the ground-truth cells of the area's bounding box.
+
+    Returns:
+        (mean, std), each (rows, cols) with row 0 at the south, NaN outside the area.
+    """
+    rows, cols = map_window(scenario)
+    xs, ys = scenario.bathymetry.cell_centres()
+    xx, yy = np.meshgrid(xs[cols], ys[rows])
+    mean, std = online_map.predict(xx, yy)
+    outside = ~scenario.area.contains(xx, yy)
+    mean[outside] = np.nan
+    std[outside] = np.nan
+    return mean, std
+
+
+def write_map_products(online_map, scenario: Scenario, out: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Write the final map as a two-band GeoTIFF (mean, sigma) in the grid's CRS and as .npz."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    mean, std = predict_window(online_map, scenario)
+    rows, cols = map_window(scenario)
+    bathy = scenario.bathymetry
+    c = bathy.cell_size
+    west = bathy.georef.origin_easting + cols.start * c
+    north = bathy.georef.origin_northing + rows.stop * c
+    profile = {
+        "driver": "GTiff", "width": mean.shape[1], "height": mean.shape[0], "count": 2,
+        "dtype": "float32", "transform": from_origin(west, north, c, c), "nodata": np.nan,
+        "compress": "deflate",
+    }
+    if bathy.georef.crs_wkt:
+        profile["crs"] = rasterio.crs.CRS.from_user_input(bathy.georef.crs_wkt)
+    with rasterio.open(out / "map.tif", "w", **profile) as ds:
+        ds.write(mean[::-1].astype(np.float32), 1)
+        ds.write(std[::-1].astype(np.float32), 2)
+        ds.set_band_description(1, "posterior mean elevation (m, positive up)")
+        ds.set_band_description(2, "posterior standard deviation (m)")
+    np.savez_compressed(out / "map.npz", mean=mean.astype(np.float32), std=std.astype(np.float32),
+                        x0=cols.start * c, y0=rows.start * c, cell_size=c,
+                        origin_easting=bathy.georef.origin_easting,
+                        origin_northing=bathy.georef.origin_northing)
+    return mean, std

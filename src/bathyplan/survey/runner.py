@@ -1,0 +1,78 @@
+"""One complete survey run: simulate, map, evaluate and write the run folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from bathyplan.config import RunConfig
+from bathyplan.map.svgp import OnlineMap
+from bathyplan.planners import make_planner
+from bathyplan.survey.loop import run_survey
+from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
+from bathyplan.survey.outputs import write_map_products, write_run
+from bathyplan.world.scenarios import Scenario
+
+
+def scenario_record(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as written to ``config.toml``."""
+    return {"name": scenario.name, "source": scenario.source,
+            "polygon": [list(v) for v in scenario.area.vertices],
+            "start": [scenario.start.x, scenario.start.y, scenario.start.yaw]}
+
+
+def run_to_folder(
+    scenario: Scenario,
+    planner_name: str,
+    config: RunConfig,
+    out: Path,
+    with_map: bool = True,
+    progress: bool = False,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """Run one survey and write everything to ``out``; returns the summary.
+
+    With ``with_map`` the SVGP-UI map trains online; the folder then also holds ``metrics.csv``,
+    ``map.tif`` / ``map.npz``, ``map_final.pt``, ``checkpoints/`` and the map figures.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    planner = make_planner(planner_name, scenario, config)
+    mapper = None
+    observers = []
+    if with_map:
+        online_map = OnlineMap(scenario.area, config.map, scenario.bathymetry.elevation_range,
+                               seed=config.survey.seed)
+        mapper = SurveyMapper(scenario, online_map, config.metrics, out / "checkpoints")
+        observers.append(mapper)
+    expected = config.survey.budget
+    if expected is None and hasattr(planner, "pattern_length"):
+        expected = planner.pattern_length(scenario.start)
+    result = run_survey(
+        scenario, planner, config, progress=progress, expected_distance=expected,
+        observers=observers, stop_every=config.metrics.interval if with_map else None,
+        map_snapshot=mapper.map.snapshot if mapper else None)
+    resolved = {"scenario": scenario_record(scenario), "planner": {"name": planner_name},
+                **config.to_dict()}
+    info = write_run(result, scenario, planner_name, resolved, out, figure=figures)
+    if mapper is not None:
+        mapper.finish(result.distance, result.duration, result.coverage)
+        write_metrics(mapper.table(), out / "metrics.csv")
+        mapper.map.save(out / "map_final.pt")
+        mean, std = write_map_products(mapper.map, scenario, out)
+        rows = mapper.rows
+        info.update({
+            "rmse0_m": round(rows[0].rmse_m, 6), "rmse_final_m": round(rows[-1].rmse_m, 6),
+            "mean_sigma_final_m": round(rows[-1].mean_sigma_m, 6),
+            "train_steps": mapper.map.steps, "map_events": dict(mapper.map.events),
+            "wall_time_s": round(result.wall_time, 3),
+            "realtime_factor": round(result.wall_time / result.duration, 5),
+        })
+        if figures:
+            from bathyplan.survey.figures import map_figure, rmse_figure
+
+            map_figure(result, scenario, mean, std, out / "map.png")
+            rmse_figure(read_metrics(out / "metrics.csv"),
+                        f"{scenario.name} — {planner_name}", out / "rmse.png")
+        (out / "summary.json").write_text(json.dumps(info, indent=2) + "\n")
+    return info
