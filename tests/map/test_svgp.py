@@ -1,0 +1,144 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from linear_operator.utils.errors import NotPSDError
+
+from bathyplan.map.svgp import MapConfig, OnlineMap
+from bathyplan.world.area import SurveyArea
+
+AREA = SurveyArea.rectangle(0.0, 100.0, 0.0, 80.0)
+
+
+def _beams(n, seed=0, omega=0.01):
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(0, 100, n), rng.uniform(0, 80, n)
+    z = -15.0 + np.sin(x / 8.0) + 0.02 * y
+    return x, y, z, np.tile([omega, 0.0, omega], (n, 1))
+
+
+def _map(**changes):
+    config = MapConfig(num_inducing=32, minibatch=128, **changes)
+    return OnlineMap(AREA, config, depth_range=(-20.0, -10.0), seed=0)
+
+
+def test_num_data_is_the_number_of_beams_so_far_at_every_step(monkeypatch):
+    online = _map()
+    seen = []
+    original = online._loss
+
+    def spy(x, z):
+        loss = original(x, z)
+        seen.append((online.mll.num_data, online.num_data, x.shape[0]))
+        return loss
+
+    monkeypatch.setattr(online, "_loss", spy)
+    for k in range(3):
+        online.add_beams(*_beams(500 * (k + 1), seed=k))
+        online.train(4)
+    assert [s[0] for s in seen] == [500] * 4 + [1500] * 4 + [3000] * 4
+    assert all(num == total for num, total, _ in seen)
+    assert all(batch == 128 for *_, batch in seen)
+
+
+def test_training_fits_a_smooth_seabed():
+    online = _map(learning_rate=0.05)
+    online.add_beams(*_beams(4000))
+    x, y, z, _ = _beams(500, seed=9)
+    before = np.sqrt(np.mean((online.predict(x, y)[0] - z) ** 2))
+    online.train(300)
+    after = np.sqrt(np.mean((online.predict(x, y)[0] - z) ** 2))
+    assert after < 0.3 * before
+
+
+def test_fast_prediction_matches_gpytorch_posterior():
+    online = _map(dtype="float64")
+    online.add_beams(*_beams(3000))
+    online.train(50)
+    x, y, _, _ = _beams(400, seed=3)
+    mean, std = online.predict(x, y)
+    ref_mean, ref_std = online.predict_gpytorch(x, y)
+    np.testing.assert_allclose(mean, ref_mean, atol=1e-8)
+    np.testing.assert_allclose(std, ref_std, rtol=1e-3)
+
+
+def test_prediction_is_batched_and_keeps_the_shape():
+    online = _map(prediction_batch=1000)
+    online.add_beams(*_beams(1000))
+    xx, yy = np.meshgrid(np.linspace(0, 100, 70), np.linspace(0, 80, 50))
+    mean, std = online.predict(xx, yy)
+    assert mean.shape == std.shape == (50, 70)
+    assert np.isfinite(mean).all() and (std > 0).all()
+
+
+def test_saved_and_loaded_map_predicts_identically(tmp_path):
+    online = _map()
+    online.add_beams(*_beams(2000))
+    online.train(30)
+    online.save(tmp_path / "map.pt")
+    other = OnlineMap(AREA, online.config, seed=5)
+    other.load(tmp_path / "map.pt")
+    x, y, _, _ = _beams(300, seed=4)
+    for a, b in zip(online.predict(x, y), other.predict(x, y), strict=True):
+        np.testing.assert_array_equal(a, b)
+    snapshot = online.snapshot()
+    online.train(10)
+    assert not np.array_equal(snapshot.predict(x, y)[0], online.predict(x, y)[0])
+
+
+def test_nan_and_absurd_beams_are_rejected_and_counted():
+    online = _map()
+    x, y, z, omega = _beams(100)
+    z[3] = np.nan
+    x[4] = np.inf
+    z[5] = -45.0  # 25 m below the deepest ground truth
+    omega[6, 0] = np.nan
+    assert online.add_beams(x, y, z, omega) == 96
+    assert online.events["rejected_beams"] == 4 and online.num_data == 96
+
+
+def test_a_cholesky_failure_is_retried_with_more_jitter(monkeypatch):
+    online = _map()
+    online.add_beams(*_beams(500))
+    original = online._loss
+    calls = {"n": 0}
+
+    def flaky(x, z):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise NotPSDError("injected")
+        return original(x, z)
+
+    monkeypatch.setattr(online, "_loss", flaky)
+    online.train(5)
+    assert online.events["cholesky_retries"] == 1 and online.steps == 5
+
+
+def test_a_persistent_failure_restores_the_last_good_state(monkeypatch):
+    online = _map()
+    online.add_beams(*_beams(500))
+    online.train(100)  # a good state is kept every 100 steps
+    x, y, _, _ = _beams(50, seed=2)
+    good = online.predict(x, y)[0]
+
+    def broken(x, z):
+        raise NotPSDError("injected")
+
+    monkeypatch.setattr(online, "_loss", broken)
+    online.train(3)
+    assert online.events["restored_states"] == 3
+    np.testing.assert_array_equal(online.predict(x, y)[0], good)
+
+    monkeypatch.setattr(online, "_loss", lambda x, z: torch.tensor(math.nan))
+    online.train(2)
+    assert online.events["nonfinite_losses"] == 2
+
+
+@pytest.mark.parametrize("bad", [{"num_inducing": 0}, {"learning_rate": -1.0},
+                                 {"dtype": "float16"}, {"device": "warp-drive"}])
+def test_bad_map_settings_are_refused(bad):
+    from bathyplan.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        MapConfig(**bad)

@@ -1,0 +1,79 @@
+import json
+
+import numpy as np
+import pytest
+import rasterio
+
+from bathyplan.cli.main import main
+from bathyplan.config import MetricsConfig
+from bathyplan.map.svgp import MapConfig, OnlineMap
+from bathyplan.planners import make_planner
+from bathyplan.survey.loop import run_survey
+from bathyplan.survey.mapping import SurveyMapper, read_metrics
+from bathyplan.survey.outputs import write_map_products
+from bathyplan.world.scenarios import load_scenario
+
+SMALL_MAP = MapConfig(num_inducing=64, minibatch=256, steps_per_second=1.0, learning_rate=0.03)
+
+
+def _mapped_survey(config, name="synthetic", **metric_changes):
+    scenario = load_scenario(name)
+    online = OnlineMap(scenario.area, SMALL_MAP, scenario.bathymetry.elevation_range, seed=0)
+    metrics = MetricsConfig(interval=200.0, stride=4, save_checkpoints=False, **metric_changes)
+    mapper = SurveyMapper(scenario, online, metrics)
+    result = run_survey(scenario, make_planner("lawnmower", scenario, config), config,
+                        observers=[mapper], stop_every=metrics.interval,
+                        map_snapshot=online.snapshot)
+    mapper.finish(result.distance, result.duration, result.coverage)
+    return scenario, result, mapper
+
+
+def test_lawnmower_survey_drives_rmse_below_30_percent_of_the_prior(fast_config):
+    _, result, mapper = _mapped_survey(fast_config)
+    table = mapper.table()
+    rmse0, final = table[0, 3], table[-1, 3]
+    assert table[0, 0] == 0.0 and table[0, 2] == 0  # RMSE(0): the prior map
+    assert final < 0.3 * rmse0, (rmse0, final)
+    # Checkpoints fall exactly on multiples of the interval.
+    np.testing.assert_allclose(table[1:-1, 0] % 200.0, 0.0, atol=1e-6)
+    assert table[-1, 4] == pytest.approx(result.coverage)
+
+
+def test_geotiff_has_the_grid_crs_and_the_area_bounds(tmp_path, fast_config, sh2007_path):
+    scenario = load_scenario("sh2007-5ha")
+    online = OnlineMap(scenario.area, SMALL_MAP, scenario.bathymetry.elevation_range)
+    online.add_beams(np.array([150.0, 250.0]), np.array([350.0, 500.0]),
+                     np.array([-12.0, -13.0]), np.zeros((2, 3)))
+    online.train(2)
+    write_map_products(online, scenario, tmp_path)
+    with rasterio.open(tmp_path / "map.tif") as ds:
+        assert ds.count == 2 and ds.crs.to_epsg() == 32619
+        left, bottom, right, top = ds.bounds
+        e0, n0 = 360972.75, 4769371.75
+        assert (left, right) == pytest.approx((e0 + 100, e0 + 300))
+        assert (bottom, top) == pytest.approx((n0 + 300, n0 + 550))
+        assert ds.res == (0.5, 0.5)
+        mean = ds.read(1)
+    assert np.isfinite(mean).all()
+
+
+def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path):
+    out = tmp_path / "run"
+    code = main(["survey", "--scenario", "synthetic", "--budget", "300", "--out", str(out),
+                 "--beams", "16", "--ping-rate", "2", "--no-progress", "--inducing", "32",
+                 "--steps-per-second", "1", "--metrics-interval", "100", "--stride", "2"])
+    assert code == 0
+    for name in ("metrics.csv", "map.tif", "map.npz", "map.png", "rmse.png", "map_final.pt"):
+        assert (out / name).is_file(), name
+    metrics = read_metrics(out / "metrics.csv")
+    np.testing.assert_allclose(metrics["distance_m"], [0, 100, 200, 300])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rmse0_m"] == pytest.approx(metrics["rmse_m"][0], abs=1e-5)
+    assert summary["map_events"]["rejected_beams"] == 0
+    assert main(["evaluate", str(out), "--stride", "2"]) == 0
+    again = read_metrics(out / "metrics_stride2.csv")
+    np.testing.assert_allclose(again["rmse_m"], metrics["rmse_m"], rtol=1e-5)
+    assert main(["evaluate", str(out), "--stride", "8"]) == 0
+    coarse = read_metrics(out / "metrics_stride8.csv")
+    assert len(coarse["rmse_m"]) == 4
+    np.testing.assert_allclose(coarse["rmse_m"], metrics["rmse_m"], rtol=0.2)
