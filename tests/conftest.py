@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+import torch
 
 from bathyplan.config import NavigationConfig, RunConfig, SonarConfig, SurveyConfig
 from bathyplan.world import datacache
 from bathyplan.world.loaders import load_bag
+
+
+def pytest_configure(config):
+    # Two pytest-xdist workers share two cores: one torch thread each avoids oversubscription.
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")

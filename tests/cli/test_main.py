@@ -8,7 +8,8 @@ import pytest
 
 from bathyplan.cli.main import main
 
-FAST = ["--beams", "16", "--ping-rate", "2", "--no-progress"]
+FAST = ["--beams", "16", "--ping-rate", "2", "--no-progress", "--inducing", "16",
+        "--steps-per-second", "0.5", "--metrics-interval", "200", "--stride", "8"]
 
 
 def test_scenarios_lists_the_named_scenarios(capsys):
