@@ -19,7 +19,7 @@ def _local_copy(tmp_path, sh2007_path, sha256):
     source = tmp_path / "mirror" / "sh2007.bag"
     source.parent.mkdir()
     shutil.copy(sh2007_path, source)
-    return datacache.DataFile("sh2007.bag", source.as_uri(), sha256, 0, "test")
+    return datacache.DataFile("sh2007.bag", source.as_uri(), sha256)
 
 
 def test_missing_file_is_downloaded_and_verified(tmp_path, sh2007_path):
@@ -37,6 +37,6 @@ def test_checksum_mismatch_is_refused_and_leaves_nothing(tmp_path, sh2007_path):
 
 
 def test_unreachable_source_says_how_to_get_the_file(tmp_path):
-    data = datacache.DataFile("x.bag", (tmp_path / "nowhere.bag").as_uri(), "0" * 64, 0, "t")
+    data = datacache.DataFile("x.bag", (tmp_path / "nowhere.bag").as_uri(), "0" * 64)
     with pytest.raises(DataError, match="BATHYPLAN_DATA"):
         datacache.fetch(data, tmp_path / "cache")

@@ -11,22 +11,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bathyplan.survey.loop import SurveyResult
+from bathyplan.survey.outputs import map_window, window_extent
 from bathyplan.world.scenarios import Scenario
-
-
-def _window(scenario: Scenario, margin: float) -> tuple[slice, slice, list[float]]:
-    bathy = scenario.bathymetry
-    x0, y0, x1, y1 = scenario.area.bounds
-    c = bathy.cell_size
-    ny, nx = bathy.shape
-    j0, j1 = max(0, int((x0 - margin) / c)), min(nx, int(np.ceil((x1 + margin) / c)))
-    i0, i1 = max(0, int((y0 - margin) / c)), min(ny, int(np.ceil((y1 + margin) / c)))
-    return slice(i0, i1), slice(j0, j1), [j0 * c, j1 * c, i0 * c, i1 * c]
 
 
 def survey_figure(result: SurveyResult, scenario: Scenario, planner: str, path: Path) -> None:
     """Two panels on the ground truth: the true and estimated paths; the swath footprint."""
-    rows, cols, extent = _window(scenario, margin=30.0)
+    rows, cols = map_window(scenario, margin=30.0)
+    extent = window_extent(scenario, rows, cols)
     elevation = scenario.bathymetry.elevation[rows, cols]
     boundary = np.asarray([*scenario.area.vertices, scenario.area.vertices[0]])
     traj = result.trajectory
@@ -62,11 +54,8 @@ def survey_figure(result: SurveyResult, scenario: Scenario, planner: str, path: 
 def map_figure(result: SurveyResult, scenario: Scenario, mean: np.ndarray, std: np.ndarray,
                path: Path) -> None:
     """Ground truth, map mean, map sigma and error, each with the true path."""
-    from bathyplan.survey.outputs import map_window
-
     rows, cols = map_window(scenario)
-    c = scenario.bathymetry.cell_size
-    extent = [cols.start * c, cols.stop * c, rows.start * c, rows.stop * c]
+    extent = window_extent(scenario, rows, cols)
     truth = scenario.bathymetry.elevation[rows, cols].astype(float)
     truth = np.where(np.isnan(mean), np.nan, truth)
     error = mean - truth

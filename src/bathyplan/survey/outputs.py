@@ -66,8 +66,9 @@ def write_run(
     resolved_config: dict[str, Any],
     out: Path,
     figure: bool = True,
+    extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Write the run folder and return the summary."""
+    """Write the run folder and return the summary (``extra`` is merged into it)."""
     out.mkdir(parents=True, exist_ok=True)
     write_toml(resolved_config, out / "config.toml")
     write_trajectories(result, scenario, out)
@@ -78,7 +79,7 @@ def write_run(
     with (out / "plans.jsonl").open("w") as fh:
         for record in result.plans:
             fh.write(json.dumps(record) + "\n")
-    info = summary(result, scenario, planner)
+    info = {**summary(result, scenario, planner), **(extra or {})}
     (out / "summary.json").write_text(json.dumps(info, indent=2) + "\n")
     if figure:
         from bathyplan.survey.figures import survey_figure
@@ -87,15 +88,22 @@ def write_run(
     return info
 
 
-def map_window(scenario: Scenario) -> tuple[slice, slice]:
-    """Rows and columns of the ground-truth grid covering the area's bounding box."""
+def map_window(scenario: Scenario, margin: float = 0.0) -> tuple[slice, slice]:
+    """Rows and columns of the ground-truth grid covering the area's bounding box plus a margin
+    (m), clipped to the grid."""
     bathy = scenario.bathymetry
     c = bathy.cell_size
     x0, y0, x1, y1 = scenario.area.bounds
     ny, nx = bathy.shape
-    cols = slice(max(0, int(np.floor(x0 / c))), min(nx, int(np.ceil(x1 / c))))
-    rows = slice(max(0, int(np.floor(y0 / c))), min(ny, int(np.ceil(y1 / c))))
+    cols = slice(max(0, int(np.floor((x0 - margin) / c))), min(nx, int(np.ceil((x1 + margin) / c))))
+    rows = slice(max(0, int(np.floor((y0 - margin) / c))), min(ny, int(np.ceil((y1 + margin) / c))))
     return rows, cols
+
+
+def window_extent(scenario: Scenario, rows: slice, cols: slice) -> list[float]:
+    """Local-frame [x_min, x_max, y_min, y_max] of a grid window (for ``imshow``)."""
+    c = scenario.bathymetry.cell_size
+    return [cols.start * c, cols.stop * c, rows.start * c, rows.stop * c]
 
 
 def predict_window(online_map, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:

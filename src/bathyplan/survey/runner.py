@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -54,25 +53,23 @@ def run_to_folder(
         map_snapshot=mapper.map.snapshot if mapper else None)
     resolved = {"scenario": scenario_record(scenario), "planner": {"name": planner_name},
                 **config.to_dict()}
-    info = write_run(result, scenario, planner_name, resolved, out, figure=figures)
+    extra: dict[str, Any] = {}
     if mapper is not None:
         mapper.finish(result.distance, result.duration, result.coverage)
         write_metrics(mapper.table(), out / "metrics.csv")
         mapper.map.save(out / "map_final.pt")
         mean, std = write_map_products(mapper.map, scenario, out)
         rows = mapper.rows
-        info.update({
+        extra = {
             "rmse0_m": round(rows[0].rmse_m, 6), "rmse_final_m": round(rows[-1].rmse_m, 6),
             "mean_sigma_final_m": round(rows[-1].mean_sigma_m, 6),
             "train_steps": mapper.map.steps, "map_events": dict(mapper.map.events),
-            "wall_time_s": round(result.wall_time, 3),
-            "realtime_factor": round(result.wall_time / result.duration, 5),
-        })
+        }
         if figures:
             from bathyplan.survey.figures import map_figure, rmse_figure
 
             map_figure(result, scenario, mean, std, out / "map.png")
             rmse_figure(read_metrics(out / "metrics.csv"),
                         f"{scenario.name} — {planner_name}", out / "rmse.png")
-        (out / "summary.json").write_text(json.dumps(info, indent=2) + "\n")
+    info = write_run(result, scenario, planner_name, resolved, out, figure=figures, extra=extra)
     return info

@@ -29,8 +29,6 @@ class DataFile:
     name: str
     url: str
     sha256: str
-    size: int
-    citation: str
 
 
 SH2007 = DataFile(
@@ -40,8 +38,6 @@ SH2007 = DataFile(
         "a56a59cf97231884035f48fa224ab1ba12a1ff43/data/sh2007.bag"
     ),
     sha256="6b178640afac5d1cfef49af3a3d4247a783527e7c8dfbf53d82de4fe20e32615",
-    size=4_088_808,
-    citation="CCOM/UNH Summer Hydro 2007, R/V Coastal Surveyor (Portsmouth Harbor, NH)",
 )
 
 
