@@ -22,7 +22,7 @@ import numpy as np
 
 from bathyplan.config import RunConfig
 from bathyplan.map.svgp import MapConfig, OnlineMap
-from bathyplan.planners import make_planner
+from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import GroundTruthEvaluator
 from bathyplan.survey.runner import run_to_folder

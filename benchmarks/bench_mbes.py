@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from bathyplan.config import RunConfig
-from bathyplan.planners import PlanningContext, make_planner
+from bathyplan.planners.base import PlanningContext
+from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.world.navigation import DriftSimulator
 from bathyplan.world.scenarios import load_scenario

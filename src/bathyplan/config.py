@@ -18,6 +18,7 @@ import tomli_w
 
 from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
+from bathyplan.planners.settings import BOConfig
 
 
 def _require_positive(obj: object, *names: str) -> None:
@@ -122,8 +123,13 @@ class SurveyConfig:
         replan_distance: a new plan is requested when this much path remains, in m.
         chunk_duration: simulated seconds processed per vectorised step of the loop.
         trajectory_rate: rows per simulated second written to the trajectory CSV files.
-        clock: ``fixed`` (a fixed planning time per plan; reproducible) or ``wall``.
+        clock: ``fixed`` or ``wall``. While the vehicle flies the rest of its current path
+            (``replan_distance`` at most) the planner works; in ``wall`` mode its deadline is that
+            time divided by ``hardware_factor`` of measured wall time, so slowness has
+            consequences (fail-safes); in ``fixed`` mode each plan is charged ``fixed_plan_time``
+            and, if that fits, the planner runs to completion, so a seed reproduces bit for bit.
         fixed_plan_time: simulated seconds charged per plan in ``fixed`` mode.
+        hardware_factor: in ``wall`` mode, how much slower the target computer is than this one.
     """
 
     seed: int = 0
@@ -132,13 +138,15 @@ class SurveyConfig:
     chunk_duration: float = 10.0
     trajectory_rate: float = 1.0
     clock: str = "fixed"
-    fixed_plan_time: float = 0.0
+    fixed_plan_time: float = 5.0
+    hardware_factor: float = 1.0
 
     def __post_init__(self) -> None:
         if self.budget is not None:
             _require_positive(self, "budget")
         _require_positive(self, "chunk_duration", "trajectory_rate")
         _require_non_negative(self, "replan_distance", "fixed_plan_time")
+        _require_positive(self, "hardware_factor")
         if self.clock not in ("fixed", "wall"):
             raise ConfigError(f"SurveyConfig.clock must be 'fixed' or 'wall', got {self.clock!r}")
 
@@ -189,6 +197,7 @@ class RunConfig:
     survey: SurveyConfig = field(default_factory=SurveyConfig)
     lawnmower: LawnmowerConfig = field(default_factory=LawnmowerConfig)
     map: MapConfig = field(default_factory=MapConfig)
+    bo: BOConfig = field(default_factory=BOConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
 
     def replace(self, section: str, **changes: Any) -> RunConfig:

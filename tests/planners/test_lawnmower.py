@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from bathyplan.config import VehicleConfig
-from bathyplan.planners import make_planner
 from bathyplan.planners.lawnmower import LawnmowerPlanner, lawnmower_lines, line_spacing
+from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import load_scenario

@@ -7,7 +7,7 @@ import rasterio
 from bathyplan.cli.main import main
 from bathyplan.config import MetricsConfig
 from bathyplan.map.svgp import MapConfig, OnlineMap
-from bathyplan.planners import make_planner
+from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics
 from bathyplan.survey.outputs import write_map_products

@@ -14,7 +14,7 @@ from typing import Any
 
 from bathyplan.config import RunConfig, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
-from bathyplan.planners import PLANNERS
+from bathyplan.planners.registry import PLANNERS
 from bathyplan.world.area import SurveyArea, parse_area
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the file holds depths (positive down), not elevations")
     survey.add_argument("--planner", help=f"one of: {', '.join(PLANNERS)} (default lawnmower)")
     survey.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
-    survey.add_argument("--budget", type=float, help="distance budget in m (default: none)")
+    survey.add_argument("--budget", type=float, help="distance budget, m (default: lawnmower pattern length)")
     survey.add_argument("--out", type=Path, required=True, help="run folder to write")
     survey.add_argument("--config", type=Path, help="TOML configuration file")
     survey.add_argument("--speed", type=float, help="vehicle speed, m/s (default 0.8)")
@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     survey.add_argument("--vehicle-depth", type=float, help="vehicle depth below surface, m (1)")
     survey.add_argument("--beams", type=int, help="MBES beams per ping (64)")
     survey.add_argument("--ping-rate", type=float, help="MBES pings per second (20)")
+    survey.add_argument("--clock", choices=["fixed", "wall"], help="planner clock (fixed)")
+    survey.add_argument("--hardware-factor", type=float,
+                        help="wall clock: how much slower the target computer is (1)")
     survey.add_argument("--device", help="torch device of the map (default cpu)")
     survey.add_argument("--steps-per-second", type=float,
                         help="map optimiser steps per simulated second (default 2)")
@@ -70,7 +73,8 @@ def _resolve_config(args: argparse.Namespace, file_data: dict[str, Any]) -> RunC
     config = config.replace("vehicle", speed=args.speed, turning_radius=args.turning_radius,
                             depth=args.vehicle_depth)
     config = config.replace("sonar", n_beams=args.beams, ping_rate=args.ping_rate)
-    survey_changes: dict[str, Any] = {"seed": args.seed}
+    survey_changes: dict[str, Any] = {"seed": args.seed, "clock": args.clock,
+                                      "hardware_factor": args.hardware_factor}
     if args.budget is not None:
         survey_changes["budget"] = args.budget
     config = config.replace("survey", **{k: v for k, v in survey_changes.items() if v is not None})
@@ -106,7 +110,7 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
 
 
 def cmd_survey(args: argparse.Namespace) -> int:
-    from bathyplan.planners import make_planner
+    from bathyplan.planners.registry import make_planner
     from bathyplan.survey.runner import run_to_folder
 
     file_data = read_toml(args.config) if args.config else {}

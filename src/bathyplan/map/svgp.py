@@ -37,6 +37,7 @@ from linear_operator.utils.errors import NotPSDError
 from scipy.stats import qmc
 
 from bathyplan.errors import ConfigError
+from bathyplan.map.posterior import SparsePosterior
 from bathyplan.world.area import SurveyArea
 
 
@@ -286,30 +287,29 @@ class OnlineMap:
         self.optimizer.load_state_dict(self._good_state["optimizer"])
 
     # --- prediction ---------------------------------------------------------------------
-    def _predictive_terms(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Inducing points Z, alpha = L^-T m and A = L^-T (S - I) L^-1 of the whitened posterior.
+    def posterior(self) -> SparsePosterior:
+        """The current posterior, frozen (see :mod:`bathyplan.map.posterior`).
 
-        With K_uu = L L^T and q(v) = N(m, S) over the whitened inducing values, the predictive
-        mean is ``c + K_xu alpha`` and the variance ``k_xx + diag(K_xu A K_ux)``: GPyTorch's
-        ``VariationalStrategy`` prediction, refactored so that a batch costs two matrix products
-        instead of a triangular solve against every point (about ten times faster on a CPU).
+        Before any beam the output offset is unknown and predictions are NaN.
         """
         strategy = self.model.variational_strategy
-        z = strategy.inducing_points.detach()
-        kernel = self.model.covar_module
-        k_uu = kernel(z).to_dense().detach()
-        jitter = gpytorch.settings.variational_cholesky_jitter.value(k_uu.dtype)
-        chol = torch.linalg.cholesky(k_uu + jitter * torch.eye(len(z), dtype=k_uu.dtype,
-                                                               device=k_uu.device))
-        dist = strategy._variational_distribution
-        m = dist.variational_mean.detach()
-        s_chol = torch.tril(dist.chol_variational_covar.detach())
-        alpha = torch.linalg.solve_triangular(chol.mT, m[:, None], upper=True)[:, 0]
-        inv_chol = torch.linalg.solve_triangular(chol, torch.eye(len(z), dtype=chol.dtype,
-                                                                 device=chol.device), upper=False)
-        middle = s_chol @ s_chol.mT - torch.eye(len(z), dtype=chol.dtype, device=chol.device)
-        a = inv_chol.mT @ middle @ inv_chol
-        return z, alpha, a
+        with torch.no_grad():
+            z = strategy.inducing_points.detach().clone()
+            kernel = self.model.covar_module
+            k_uu = kernel(z).to_dense()
+            jitter = gpytorch.settings.variational_cholesky_jitter.value(k_uu.dtype)
+            chol = torch.linalg.cholesky(k_uu + jitter * torch.eye(len(z), dtype=k_uu.dtype,
+                                                                   device=k_uu.device))
+            dist = strategy._variational_distribution
+            return SparsePosterior(
+                inducing=z, chol_kuu=chol, mean_v=dist.variational_mean.detach().clone(),
+                chol_s=torch.tril(dist.chol_variational_covar.detach()).clone(),
+                lengthscale=float(kernel.base_kernel.lengthscale), outputscale=float(
+                    kernel.outputscale), constant=float(self.model.mean_module.constant),
+                noise=float(self.likelihood.noise[0]), origin=self.origin.copy(),
+                scale=self.scale,
+                output_mean=self.output_mean if self.output_mean is not None else math.nan,
+                output_scale=self.output_scale, batch=self.config.prediction_batch)
 
     def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -325,29 +325,8 @@ class OnlineMap:
         Returns:
             (mean, std) in metres, float64, the shape of ``x``.
         """
-        shape = np.shape(x)
-        pts = (np.stack([np.ravel(x), np.ravel(y)], 1) - self.origin) / self.scale
-        mean = np.empty(len(pts))
-        var = np.empty(len(pts))
-        batch = self.config.prediction_batch
         with prediction_settings():
-            z, alpha, a = self._predictive_terms()
-            kernel = self.model.covar_module
-            lengthscale = float(kernel.base_kernel.lengthscale.detach())
-            outputscale = float(kernel.outputscale.detach())
-            constant = float(self.model.mean_module.constant.detach())
-            noise = float(self.likelihood.noise.detach()[0]) if include_noise else 0.0
-            for start in range(0, len(pts), batch):
-                xt = torch.as_tensor(pts[start:start + batch], dtype=self.dtype,
-                                     device=self.device)
-                k_xu = matern52(xt, z, lengthscale, outputscale)
-                mu = constant + k_xu @ alpha
-                v = outputscale + ((k_xu @ a) * k_xu).sum(-1) + noise
-                mean[start:start + batch] = mu.double().cpu().numpy()
-                var[start:start + batch] = v.double().cpu().numpy()
-        offset = self.output_mean if self.output_mean is not None else math.nan
-        return ((mean * self.output_scale + offset).reshape(shape),
-                (np.sqrt(np.clip(var, 0, None)) * self.output_scale).reshape(shape))
+            return self.posterior().predict(x, y, include_noise)
 
     def predict_gpytorch(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reference prediction through GPyTorch's own posterior (slow; used to check
@@ -361,18 +340,9 @@ class OnlineMap:
         return (mean * self.output_scale + (self.output_mean or 0.0),
                 np.sqrt(var) * self.output_scale)
 
-    def snapshot(self) -> OnlineMap:
-        """A frozen copy for planners: it predicts like this map now and never trains further."""
-        frozen = copy.copy(self)
-        # A fresh module with the same state: deepcopy trips over GPyTorch's cached tensors.
-        inducing = self.model.variational_strategy.inducing_points.detach().clone()
-        frozen.model = _SVGP(inducing, 1.0).to(self.device, self.dtype)
-        frozen.model.load_state_dict(self.model.state_dict())
-        frozen.likelihood = gpytorch.likelihoods.GaussianLikelihood().to(self.device, self.dtype)
-        frozen.likelihood.load_state_dict(self.likelihood.state_dict())
-        frozen.optimizer = None  # type: ignore[assignment]
-        frozen.mll = None  # type: ignore[assignment]
-        return frozen
+    def snapshot(self) -> SparsePosterior | None:
+        """A frozen posterior for planners, or ``None`` before the first beam."""
+        return self.posterior() if self.output_mean is not None else None
 
     # --- persistence --------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -396,13 +366,6 @@ class OnlineMap:
         self.output_mean = state["output_mean"]
         self.output_scale = float(state["output_scale"])
         self.steps = int(state["steps"])
-
-
-def matern52(x: torch.Tensor, z: torch.Tensor, lengthscale: float, outputscale: float
-             ) -> torch.Tensor:
-    """Scaled Matérn-5/2 kernel matrix, (n, 2) x (m, 2) -> (n, m); GPyTorch's formula."""
-    r = torch.cdist(x, z) * (math.sqrt(5.0) / lengthscale)
-    return outputscale * (1.0 + r + r * r / 3.0) * torch.exp(-r)
 
 
 def _grow(array: np.ndarray, capacity: int, size: int) -> np.ndarray:

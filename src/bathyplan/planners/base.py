@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -19,7 +20,11 @@ class PlanningContext:
         distance: distance travelled so far, m.
         time: simulated time so far, s.
         remaining_budget: distance left before the survey ends, m (``inf`` without a budget).
-        map: a frozen snapshot of the bathymetric map, or ``None`` when the run keeps no map.
+        map: a frozen snapshot of the bathymetric map (a
+            :class:`~bathyplan.map.posterior.SparsePosterior`), or ``None`` without one.
+        deadline: ``time.perf_counter()`` value by which the plan must be ready (``inf``: no
+            limit); set by the survey loop's clock from the time left on the current path.
+        plan_index: how many plans came before this one.
     """
 
     start: Pose
@@ -28,6 +33,8 @@ class PlanningContext:
     time: float
     remaining_budget: float
     map: Any = None
+    deadline: float = math.inf
+    plan_index: int = 0
 
 
 @dataclass

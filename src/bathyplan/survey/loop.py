@@ -141,11 +141,16 @@ def run_survey(
     pings_done = 0
     sim_time = 0.0
 
-    def request_plan(start_pose) -> DubinsPath | None:
+    def request_plan(start_pose, time_available: float) -> DubinsPath | None:
+        t0 = time.perf_counter()
+        if cfg.clock == "wall":
+            deadline = t0 + time_available / cfg.hardware_factor
+        else:
+            deadline = t0 if cfg.fixed_plan_time > time_available else math.inf
         context = PlanningContext(start=start_pose, area=scenario.area, distance=pings_done * ds,
                                   time=sim_time, remaining_budget=budget - pings_done * ds,
-                                  map=map_snapshot() if map_snapshot else None)
-        t0 = time.perf_counter()
+                                  map=map_snapshot() if map_snapshot else None,
+                                  deadline=deadline, plan_index=len(plans))
         plan = planner.plan(context)
         elapsed = time.perf_counter() - t0
         if plan is None:
@@ -154,13 +159,15 @@ def run_survey(
                   "distance": round(pings_done * ds, 3),
                   "start": [round(v, 4) for v in (start_pose.x, start_pose.y, start_pose.yaw)],
                   "path_length": round(plan.path.length, 3), **plan.record}
-        if cfg.clock == "wall":
-            record["planner_wall_s"] = round(elapsed, 4)
+        record["time_available_s"] = round(time_available, 3) if math.isfinite(
+            time_available) else None
+        if cfg.clock == "wall" and elapsed * cfg.hardware_factor > time_available:
+            record["late_s"] = round(elapsed * cfg.hardware_factor - time_available, 3)
         plans.append(record)
         paths.append(plan.path)
         return plan.path
 
-    current = request_plan(scenario.start)
+    current = request_plan(scenario.start, math.inf)  # before the survey: no time limit
     if current is None:
         raise RuntimeError(f"planner {planner.name!r} returned no path from the start pose")
     pending: DubinsPath | None = None
@@ -176,7 +183,7 @@ def run_survey(
         while True:
             remaining_on_path = current.length - s_on_path
             if pending is None and not planner_done and remaining_on_path <= cfg.replan_distance:
-                pending = request_plan(current.end)
+                pending = request_plan(current.end, remaining_on_path / config.vehicle.speed)
                 planner_done = pending is None
             if remaining_on_path <= 1e-9:
                 if pending is None:

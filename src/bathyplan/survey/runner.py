@@ -6,8 +6,10 @@ from pathlib import Path
 from typing import Any
 
 from bathyplan.config import RunConfig
+from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import OnlineMap
-from bathyplan.planners import make_planner
+from bathyplan.planners.lawnmower import LawnmowerPlanner
+from bathyplan.planners.registry import MAP_PLANNERS, make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
 from bathyplan.survey.outputs import write_map_products, write_run
@@ -21,6 +23,13 @@ def scenario_record(scenario: Scenario) -> dict[str, Any]:
             "start": [scenario.start.x, scenario.start.y, scenario.start.yaw]}
 
 
+def default_budget(scenario: Scenario, config: RunConfig) -> float:
+    """The lawn-mower's total length on this scenario: the comparison budget (SPEC §4)."""
+    lawnmower = LawnmowerPlanner(scenario.bathymetry, scenario.area, config.vehicle,
+                                 config.sonar.swath_factor, config.lawnmower)
+    return round(lawnmower.pattern_length(scenario.start), 1)
+
+
 def run_to_folder(
     scenario: Scenario,
     planner_name: str,
@@ -32,9 +41,15 @@ def run_to_folder(
 ) -> dict[str, Any]:
     """Run one survey and write everything to ``out``; returns the summary.
 
+    Map-based planners without a budget get the lawn-mower's length as their budget.
     With ``with_map`` the SVGP-UI map trains online; the folder then also holds ``metrics.csv``,
     ``map.tif`` / ``map.npz``, ``map_final.pt``, ``checkpoints/`` and the map figures.
     """
+    if planner_name in MAP_PLANNERS:
+        if not with_map:
+            raise ConfigError(f"planner {planner_name!r} plans on the map; drop --no-map")
+        if config.survey.budget is None:
+            config = config.replace("survey", budget=default_budget(scenario, config))
     out.mkdir(parents=True, exist_ok=True)
     planner = make_planner(planner_name, scenario, config)
     mapper = None

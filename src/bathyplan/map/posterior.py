@@ -1,0 +1,170 @@
+"""A frozen sparse-GP posterior: fast prediction, joint posteriors for BoTorch, and conditioning.
+
+A :class:`SparsePosterior` is the SVGP map at one moment: inducing points Z, kernel
+hyperparameters and the whitened variational distribution q(v) = N(m, S S^T) with u = L v,
+K_uu = L L^T. Planners work on it; it never trains.
+
+Prediction uses ``mean = c + K_xu alpha`` and ``var = k + diag(K_xu A K_ux)`` with
+``alpha = L^-T m`` and ``A = L^-T (S S^T - I) L^-1``: GPyTorch's whitened ``VariationalStrategy``
+posterior, rearranged so a batch costs two matrix products instead of a triangular solve against
+every point.
+
+Conditioning (:meth:`SparsePosterior.condition`) adds observations y at X with Gaussian noise
+s^2 by the closed-form optimal update of q for a Gaussian likelihood, the same as one natural-
+gradient step of size 1. With ``B = K_xu L^-T`` (the whitened projection),
+
+    P_new = (S S^T)^-1 + B^T B / s^2,   m_new = P_new^-1 ((S S^T)^-1 m + B^T (y - c) / s^2),
+
+which is exact Bayesian updating of the inducing values under the SVGP's likelihood bound, at
+the cost of a few m x m factorisations (milliseconds), instead of retraining an SVGP with many
+SGD steps (the paper's 10.7 s for q maps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import torch
+
+_SQRT5 = math.sqrt(5.0)
+
+
+def matern52(x: torch.Tensor, z: torch.Tensor, lengthscale: float, outputscale: float
+             ) -> torch.Tensor:
+    """Scaled Matérn-5/2 kernel, (..., n, 2) x (..., m, 2) -> (..., n, m); GPyTorch's formula.
+
+    The distance is computed with a floor under the square root so that gradients stay finite
+    when two points coincide (``torch.cdist`` gives NaN gradients there).
+    """
+    sq = ((x.unsqueeze(-2) - z.unsqueeze(-3)) ** 2).sum(-1)
+    r = torch.sqrt(sq.clamp_min(1e-20)) * (_SQRT5 / lengthscale)
+    return outputscale * (1.0 + r + r * r / 3.0) * torch.exp(-r)
+
+
+@dataclass
+class SparsePosterior:
+    """A frozen whitened SVGP posterior (normalised inputs, standardised outputs inside).
+
+    Attributes:
+        inducing: (m, 2) inducing points in normalised coordinates.
+        chol_kuu: (m, m) Cholesky factor L of K_uu (+ jitter).
+        mean_v: (m,) whitened variational mean.
+        chol_s: (m, m) lower Cholesky factor of the whitened variational covariance.
+        lengthscale, outputscale, constant, noise: kernel, mean and likelihood (standardised).
+        origin, scale: local frame -> normalised inputs, ``(p - origin) / scale``.
+        output_mean, output_scale: standardised -> metres, ``z * scale + mean``.
+        batch: points per prediction batch.
+    """
+
+    inducing: torch.Tensor
+    chol_kuu: torch.Tensor
+    mean_v: torch.Tensor
+    chol_s: torch.Tensor
+    lengthscale: float
+    outputscale: float
+    constant: float
+    noise: float
+    origin: np.ndarray
+    scale: float
+    output_mean: float
+    output_scale: float
+    batch: int = 65_536
+    _alpha: torch.Tensor | None = field(default=None, repr=False)
+    _a: torch.Tensor | None = field(default=None, repr=False)
+
+    # --- derived terms ------------------------------------------------------------------
+    def _terms(self) -> tuple[torch.Tensor, torch.Tensor]:
+        if self._alpha is None or self._a is None:
+            m = len(self.inducing)
+            eye = torch.eye(m, dtype=self.chol_kuu.dtype, device=self.chol_kuu.device)
+            inv_l = torch.linalg.solve_triangular(self.chol_kuu, eye, upper=False)
+            self._alpha = inv_l.mT @ self.mean_v
+            self._a = inv_l.mT @ (self.chol_s @ self.chol_s.mT - eye) @ inv_l
+        return self._alpha, self._a
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.chol_kuu.dtype
+
+    def normalise(self, x: np.ndarray, y: np.ndarray) -> torch.Tensor:
+        """Local points (any matching shapes) -> (n, 2) normalised tensor."""
+        pts = (np.stack([np.ravel(x), np.ravel(y)], 1) - self.origin) / self.scale
+        return torch.as_tensor(pts, dtype=self.dtype, device=self.chol_kuu.device)
+
+    # --- prediction ---------------------------------------------------------------------
+    def predict_standardised(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and std in standardised output units, the shape of ``x``."""
+        shape = np.shape(x)
+        pts = self.normalise(x, y)
+        alpha, a = self._terms()
+        mean = np.empty(len(pts))
+        var = np.empty(len(pts))
+        with torch.no_grad():
+            for start in range(0, len(pts), self.batch):
+                k_xu = matern52(pts[start:start + self.batch], self.inducing, self.lengthscale,
+                                self.outputscale)
+                mean[start:start + self.batch] = (self.constant + k_xu @ alpha).double().cpu()
+                var[start:start + self.batch] = (
+                    self.outputscale + ((k_xu @ a) * k_xu).sum(-1)).double().cpu()
+        return mean.reshape(shape), np.sqrt(np.clip(var, 0.0, None)).reshape(shape)
+
+    def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and std of the elevation in metres, the shape of ``x``."""
+        mean, std = self.predict_standardised(x, y)
+        if include_noise:
+            std = np.sqrt(std**2 + self.noise)
+        return mean * self.output_scale + self.output_mean, std * self.output_scale
+
+    def joint(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint posterior at local points, differentiable in ``points`` (for BoTorch).
+
+        Args:
+            points: (..., q, 2) local coordinates in metres.
+
+        Returns:
+            mean (..., q) and covariance (..., q, q), standardised units.
+        """
+        alpha, a = self._terms()
+        origin = torch.as_tensor(self.origin, dtype=points.dtype, device=points.device)
+        x = (points - origin) / self.scale
+        z = self.inducing.to(points.dtype)
+        k_xu = matern52(x, z, self.lengthscale, self.outputscale)
+        k_xx = matern52(x, x, self.lengthscale, self.outputscale)
+        mean = self.constant + k_xu @ alpha.to(points.dtype)
+        cov = k_xx + k_xu @ a.to(points.dtype) @ k_xu.mT
+        return mean, cov
+
+    # --- conditioning -------------------------------------------------------------------
+    def condition(self, x: np.ndarray, y: np.ndarray, values: np.ndarray,
+                  noise: float | None = None) -> SparsePosterior:
+        """This posterior after observing standardised ``values`` at local (x, y).
+
+        Closed form (see the module docstring); inducing points and hyperparameters stay.
+
+        Args:
+            x, y: (n,) local coordinates, m.
+            values: (n,) observations in standardised output units.
+            noise: observation noise variance (standardised); default the likelihood's.
+        """
+        noise = self.noise if noise is None else noise
+        dt = torch.float64
+        l_kuu = self.chol_kuu.to(dt)
+        pts = self.normalise(x, y).to(dt)
+        k_xu = matern52(pts, self.inducing.to(dt), self.lengthscale, self.outputscale)
+        b = torch.linalg.solve_triangular(l_kuu, k_xu.mT, upper=False).mT  # K_xu L^-T
+        s_chol = self.chol_s.to(dt)
+        s_inv = torch.cholesky_inverse(s_chol)
+        precision = s_inv + b.mT @ b / noise
+        resid = torch.as_tensor(np.ravel(values), dtype=dt) - self.constant
+        rhs = s_inv @ self.mean_v.to(dt) + b.mT @ resid / noise
+        p_chol = torch.linalg.cholesky(precision)
+        mean_v = torch.cholesky_solve(rhs[:, None], p_chol)[:, 0]
+        eye = torch.eye(len(rhs), dtype=dt)
+        # chol of P^-1: P = R R^T  =>  P^-1 = R^-T R^-1; take the lower factor of that.
+        cov_v = torch.cholesky_inverse(p_chol)
+        chol_s = torch.linalg.cholesky(cov_v + 1e-12 * eye)
+        return replace(self, mean_v=mean_v.to(self.dtype), chol_s=chol_s.to(self.dtype),
+                       _alpha=None, _a=None)

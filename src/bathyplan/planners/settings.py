@@ -1,0 +1,60 @@
+"""Settings of the Bayesian-optimisation planners (the ``[bo]`` table of a TOML file)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from bathyplan.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class BOConfig:
+    """Parameters of the BO planners (paper Table I, and the values it leaves open).
+
+    Attributes:
+        beta: UCB weight in layer 1 and in the path value (paper: 100).
+        q: candidates per qUCB batch, the tree's branching (paper: 3).
+        exploration: UCT constant on normalised rewards (paper: 12).
+        gamma: discount of the maximum backup (paper: 0.9).
+        max_depth: deepest tree level (paper: 2).
+        horizon_radius: half-width of a node's search box, m.
+        border_margin: the search region is the survey area shrunk by this, m.
+        path_margin: a path leaving the area by more than this is penalised, m.
+        rollout_radius, rollout_samples: the rollout's disc radius (m) and sample count.
+        heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
+        value_step, value_across: path-value sampling along (m) and across the swath.
+        fantasy_step, fantasy_across: fantasised MBES sampling along (m) and across the swath.
+        num_restarts, raw_samples, maxiter, mc_samples: ``optimize_acqf`` and qUCB settings.
+    """
+
+    beta: float = 100.0
+    q: int = 3
+    exploration: float = 12.0
+    gamma: float = 0.9
+    max_depth: int = 2
+    horizon_radius: float = 60.0
+    border_margin: float = 10.0
+    path_margin: float = 20.0
+    rollout_radius: float = 15.0
+    rollout_samples: int = 64
+    heading_initial: int = 6
+    heading_iterations: int = 6
+    heading_beta: float = 4.0
+    value_step: float = 2.0
+    value_across: int = 12
+    fantasy_step: float = 4.0
+    fantasy_across: int = 8
+    num_restarts: int = 2
+    raw_samples: int = 64
+    maxiter: int = 30
+    mc_samples: int = 64
+
+    def __post_init__(self) -> None:
+        for name in ("q", "max_depth", "heading_initial", "value_across", "fantasy_across",
+                     "num_restarts", "raw_samples", "maxiter", "mc_samples", "rollout_samples"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < (0 if name == "max_depth" else 1):
+                raise ConfigError(f"BOConfig.{name} must be a positive integer, got {value!r}")
+        for name in ("beta", "horizon_radius", "value_step", "fantasy_step", "rollout_radius"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"BOConfig.{name} must be positive")
