@@ -157,8 +157,11 @@ class OnlineMap:
             : cfg.num_inducing]
         extent = np.array([x1 - x0, y1 - y0]) / self.scale
         inducing = torch.as_tensor(sobol * extent, dtype=self.dtype)
-        self.model = _SVGP(inducing, cfg.initial_lengthscale / self.scale).to(self.device,
-                                                                             self.dtype)
+        # GPyTorch initialises the variational mean from torch's global generator: seed a fork.
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.model = _SVGP(inducing, cfg.initial_lengthscale / self.scale).to(
+                self.device, self.dtype)
         self.likelihood = gpytorch.likelihoods.GaussianLikelihood().to(self.device, self.dtype)
         self.likelihood.noise = 0.01
         self.mll = gpytorch.mlls.VariationalELBO(self.likelihood, self.model, num_data=1)
@@ -247,6 +250,13 @@ class OnlineMap:
         """
         if self._size == 0 or steps <= 0:
             return 0
+        # GPyTorch draws from torch's global generator during training; a seeded fork keeps the
+        # run reproducible and leaves the caller's generator alone.
+        with torch.random.fork_rng():
+            torch.manual_seed(int(self._rng.integers(0, 2**31 - 1)))
+            return self._train(steps)
+
+    def _train(self, steps: int) -> int:
         self.model.train()
         self.likelihood.train()
         for _ in range(steps):

@@ -18,6 +18,7 @@ import time
 from typing import Any
 
 import numpy as np
+import torch
 
 from bathyplan.map.posterior import SparsePosterior
 from bathyplan.planners.acquisition import optimise_ucb
@@ -107,7 +108,17 @@ class _BOPlanner:
                            "timing": {"total_s": 0.0}})
 
     def plan(self, context: PlanningContext) -> Plan:
-        """The next segment: viewpoint (layer 1 or a fail-safe), then heading (layer 2)."""
+        """The next segment: viewpoint (layer 1 or a fail-safe), then heading (layer 2).
+
+        BoTorch and GPyTorch draw from torch's generator in places that take no seed (model
+        fitting retries, some initialisations), so each plan runs in a forked torch generator
+        seeded from the planner's own: reproducible, and the caller's generator is untouched.
+        """
+        with torch.random.fork_rng():
+            torch.manual_seed(self._seed())
+            return self._plan(context)
+
+    def _plan(self, context: PlanningContext) -> Plan:
         posterior = context.map
         if posterior is None:
             return self._initial_plan(context)
