@@ -37,7 +37,7 @@ from linear_operator.utils.errors import NotPSDError
 from scipy.stats import qmc
 
 from bathyplan.errors import ConfigError
-from bathyplan.map.posterior import SparsePosterior
+from bathyplan.map.posterior import SparsePosterior, matern52
 from bathyplan.world.area import SurveyArea
 
 
@@ -297,25 +297,35 @@ class OnlineMap:
         self.optimizer.load_state_dict(self._good_state["optimizer"])
 
     # --- prediction ---------------------------------------------------------------------
-    def posterior(self) -> SparsePosterior:
+    def posterior(self, dtype: torch.dtype | None = None) -> SparsePosterior:
         """The current posterior, frozen (see :mod:`bathyplan.map.posterior`).
+
+        Args:
+            dtype: precision of the posterior's terms (default the model's). Planners use
+                float64: where the map is confident the posterior covariance is a small
+                difference of large terms, which float32 turns indefinite.
 
         Before any beam the output offset is unknown and predictions are NaN.
         """
+        dtype = dtype or self.dtype
         strategy = self.model.variational_strategy
+        kernel = self.model.covar_module
         with torch.no_grad():
-            z = strategy.inducing_points.detach().clone()
-            kernel = self.model.covar_module
-            k_uu = kernel(z).to_dense()
-            jitter = gpytorch.settings.variational_cholesky_jitter.value(k_uu.dtype)
-            chol = torch.linalg.cholesky(k_uu + jitter * torch.eye(len(z), dtype=k_uu.dtype,
-                                                                   device=k_uu.device))
+            z = strategy.inducing_points.detach().to(dtype).clone()
+            lengthscale = float(kernel.base_kernel.lengthscale)
+            outputscale = float(kernel.outputscale)
+            k_uu = matern52(z, z, lengthscale, outputscale)
+            # The jitter the model was trained with, whatever precision the posterior uses.
+            jitter = gpytorch.settings.variational_cholesky_jitter.value(self.dtype)
+            chol = torch.linalg.cholesky(k_uu + jitter * torch.eye(len(z), dtype=dtype,
+                                                                   device=z.device))
             dist = strategy._variational_distribution
             return SparsePosterior(
-                inducing=z, chol_kuu=chol, mean_v=dist.variational_mean.detach().clone(),
-                chol_s=torch.tril(dist.chol_variational_covar.detach()).clone(),
-                lengthscale=float(kernel.base_kernel.lengthscale), outputscale=float(
-                    kernel.outputscale), constant=float(self.model.mean_module.constant),
+                inducing=z, chol_kuu=chol,
+                mean_v=dist.variational_mean.detach().to(dtype).clone(),
+                chol_s=torch.tril(dist.chol_variational_covar.detach()).to(dtype).clone(),
+                lengthscale=lengthscale, outputscale=outputscale,
+                constant=float(self.model.mean_module.constant),
                 noise=float(self.likelihood.noise[0]), origin=self.origin.copy(),
                 scale=self.scale,
                 output_mean=self.output_mean if self.output_mean is not None else math.nan,
@@ -351,8 +361,8 @@ class OnlineMap:
                 np.sqrt(var) * self.output_scale)
 
     def snapshot(self) -> SparsePosterior | None:
-        """A frozen posterior for planners, or ``None`` before the first beam."""
-        return self.posterior() if self.output_mean is not None else None
+        """A frozen float64 posterior for planners, or ``None`` before the first beam."""
+        return self.posterior(torch.float64) if self.output_mean is not None else None
 
     # --- persistence --------------------------------------------------------------------
     def state_dict(self) -> dict:

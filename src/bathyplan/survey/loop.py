@@ -10,10 +10,12 @@ gap. The survey ends when the planner has no more paths or the distance budget i
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -102,6 +104,7 @@ def run_survey(
     observers: list[Callable[[ChunkEvent], None]] | None = None,
     stop_every: float | None = None,
     map_snapshot: Callable[[], Any] | None = None,
+    plan_log: Path | None = None,
 ) -> SurveyResult:
     """Simulate a survey.
 
@@ -115,6 +118,7 @@ def run_survey(
         stop_every: chunks end at every multiple of this distance (m), so that observers see
             the survey exactly at those distances (metric checkpoints).
         map_snapshot: returns the frozen map handed to the planner with each request.
+        plan_log: a JSON-lines file that each plan's record is appended to as it is made.
 
     Returns:
         The survey's trajectories, beams, plans and summary numbers.
@@ -165,6 +169,9 @@ def run_survey(
             record["late_s"] = round(elapsed * cfg.hardware_factor - time_available, 3)
         plans.append(record)
         paths.append(plan.path)
+        if plan_log is not None:
+            with plan_log.open("a") as fh:
+                fh.write(json.dumps(record) + "\n")
         return plan.path
 
     current = request_plan(scenario.start, math.inf)  # before the survey: no time limit

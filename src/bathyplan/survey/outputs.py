@@ -76,9 +76,10 @@ def write_run(
     np.savez_compressed(out / "beams.npz", **result.beams.as_dict(),
                         origin_easting=georef.origin_easting,
                         origin_northing=georef.origin_northing)
-    with (out / "plans.jsonl").open("w") as fh:
-        for record in result.plans:
-            fh.write(json.dumps(record) + "\n")
+    if not (out / "plans.jsonl").exists():  # the loop may have logged the plans live
+        with (out / "plans.jsonl").open("w") as fh:
+            for record in result.plans:
+                fh.write(json.dumps(record) + "\n")
     info = {**summary(result, scenario, planner), **(extra or {})}
     (out / "summary.json").write_text(json.dumps(info, indent=2) + "\n")
     if figure:

@@ -51,6 +51,8 @@ def run_to_folder(
         if config.survey.budget is None:
             config = config.replace("survey", budget=default_budget(scenario, config))
     out.mkdir(parents=True, exist_ok=True)
+    plan_log = out / "plans.jsonl"
+    plan_log.unlink(missing_ok=True)
     planner = make_planner(planner_name, scenario, config)
     mapper = None
     observers = []
@@ -65,7 +67,7 @@ def run_to_folder(
     result = run_survey(
         scenario, planner, config, progress=progress, expected_distance=expected,
         observers=observers, stop_every=config.metrics.interval if with_map else None,
-        map_snapshot=mapper.map.snapshot if mapper else None)
+        map_snapshot=mapper.map.snapshot if mapper else None, plan_log=plan_log)
     resolved = {"scenario": scenario_record(scenario), "planner": {"name": planner_name},
                 **config.to_dict()}
     extra: dict[str, Any] = {}
