@@ -142,3 +142,14 @@ def test_bad_map_settings_are_refused(bad):
 
     with pytest.raises(ConfigError):
         MapConfig(**bad)
+
+
+def test_snapshot_for_planners_is_float64_and_matches_the_map():
+    online = _map()  # a float32 map
+    online.add_beams(*_beams(2000))
+    online.train(20)
+    snapshot = online.snapshot()
+    assert snapshot.dtype == torch.float64  # float32 covariances turn indefinite (qUCB Cholesky)
+    x, y, _, _ = _beams(200, seed=6)
+    np.testing.assert_allclose(snapshot.predict(x, y)[0], online.predict(x, y)[0], atol=2e-3)
+    assert _map().snapshot() is None  # no beam yet: nothing to plan on
