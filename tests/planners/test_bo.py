@@ -103,3 +103,15 @@ def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner):
     assert decisions(runs[0]) == decisions(runs[1])
     assert (runs[0] / "metrics.csv").read_bytes() == (runs[1] / "metrics.csv").read_bytes()
     assert len(decisions(runs[0])) >= 3
+
+
+def test_a_viewpoint_on_the_vehicle_is_pushed_out_to_a_real_segment():
+    scenario = load_scenario("synthetic")
+    planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(-1.0, 1.0), 10.0, FAST_BO)
+    x0, y0, _, _ = scenario.area.bounds
+    start = bo.Pose(x0 + 10.0, y0 + 10.0, 0.0)  # the corner of the search region
+    for xy in ([start.x, start.y], [start.x + 3.0, start.y]):
+        moved = planner.reachable(start, np.array(xy))
+        assert np.hypot(moved[0] - start.x, moved[1] - start.y) >= 20.0 - 1e-9
+        path = planner._edge(start, *moved)
+        assert path.length >= 20.0

@@ -64,6 +64,25 @@ class _BOPlanner:
             lo, hi = [rx0, ry0], [rx1, ry1]
         return np.array([lo, hi])
 
+    def reachable(self, start: Pose, xy: np.ndarray) -> np.ndarray:
+        """``xy`` moved, if needed, to at least ``min_viewpoint_distance`` from ``start``.
+
+        An optimum on the vehicle's own position (UCB often peaks at a box corner the vehicle
+        has just reached) would give an empty path and an endless replanning loop; such a point
+        is pushed along its bearing (or, on top of the start, towards the region's centre).
+        """
+        d_min = self.config.min_viewpoint_distance
+        offset = np.asarray(xy, dtype=float) - [start.x, start.y]
+        distance = float(np.hypot(*offset))
+        if distance >= d_min:
+            return np.asarray(xy, dtype=float)
+        rx0, ry0, rx1, ry1 = self._region
+        if distance < 1e-6:
+            offset = np.array([(rx0 + rx1) / 2 - start.x, (ry0 + ry1) / 2 - start.y])
+            distance = float(np.hypot(*offset)) or 1.0
+        moved = np.array([start.x, start.y]) + offset / distance * d_min
+        return np.clip(moved, [rx0, ry0], [rx1, ry1])
+
     def _edge(self, start: Pose, x: float, y: float, heading: float | None = None) -> DubinsPath:
         yaw = _bearing(start, x, y) if heading is None else heading
         return DubinsPath([start, Pose(float(x), float(y), float(yaw))], self.turning_radius)
@@ -160,7 +179,7 @@ class _BOPlanner:
             viewpoint = self._random_viewpoint(start)
             outcome = "random fallback"
 
-        x, y = float(viewpoint[0]), float(viewpoint[1])
+        x, y = (float(v) for v in self.reachable(start, viewpoint))
         t0 = time.perf_counter()
         heading = None
         if time.perf_counter() < deadline:
@@ -188,6 +207,7 @@ class _BOPlanner:
         candidates, _ = optimise_ucb(posterior, self.horizon_bounds(node.pose), c.beta, c.q,
                                      self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
                                      c.mc_samples)
+        candidates = np.array([self.reachable(node.pose, c) for c in candidates])
         paths = [self._edge(node.pose, float(cx), float(cy)) for cx, cy in candidates]
         values = self._values(posterior, paths)
         # Value per metre over the swath width: the mean UCB swept, comparable with the rollout.

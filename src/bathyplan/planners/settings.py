@@ -20,6 +20,7 @@ class BOConfig:
         horizon_radius: half-width of a node's search box, m.
         border_margin: the search region is the survey area shrunk by this, m.
         path_margin: a path leaving the area by more than this is penalised, m.
+        min_viewpoint_distance: viewpoints closer than this to the start are pushed out, m.
         rollout_radius, rollout_samples: the rollout's disc radius (m) and sample count.
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across: path-value sampling along (m) and across the swath.
@@ -35,6 +36,7 @@ class BOConfig:
     horizon_radius: float = 60.0
     border_margin: float = 10.0
     path_margin: float = 20.0
+    min_viewpoint_distance: float = 20.0
     rollout_radius: float = 15.0
     rollout_samples: int = 64
     heading_initial: int = 6
@@ -55,6 +57,7 @@ class BOConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < (0 if name == "max_depth" else 1):
                 raise ConfigError(f"BOConfig.{name} must be a positive integer, got {value!r}")
-        for name in ("beta", "horizon_radius", "value_step", "fantasy_step", "rollout_radius"):
+        for name in ("beta", "horizon_radius", "value_step", "fantasy_step", "rollout_radius",
+                     "min_viewpoint_distance"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"BOConfig.{name} must be positive")

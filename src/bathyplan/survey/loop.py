@@ -159,6 +159,9 @@ def run_survey(
         elapsed = time.perf_counter() - t0
         if plan is None:
             return None
+        if plan.path.length < ds:
+            raise RuntimeError(f"planner {planner.name!r} returned a path of "
+                               f"{plan.path.length:.3g} m, shorter than one ping step")
         record = {"index": len(plans), "time": round(sim_time, 3),
                   "distance": round(pings_done * ds, 3),
                   "start": [round(v, 4) for v in (start_pose.x, start_pose.y, start_pose.yaw)],
