@@ -8,10 +8,10 @@ expansions of the tree), condition q maps, optimise heading, and the whole itera
 paper measured t_r = 15 s on a Jetson Orin (3.5 + 10.7 + 0.8 s); the target here is a median t_r
 of at most 5 s.
 
-It also conditions the map on fantasised MBES data along one edge both ways: the closed form used
-by the tree, and the slow way (Adam on the ELBO over the variational parameters, hyperparameters
-and inducing points frozen, as a retraining would do), and prints the time of each and the
-largest difference of the posterior mean and sigma over the area.
+It also conditions a map (the trained kernel and inducing points, q at the prior) on real and
+fantasised beams both ways: the closed form used by the tree, and the slow way (GPyTorch's ELBO
+maximised over q by Adam, hyperparameters and inducing points frozen, as a retraining would do),
+and prints the time of each and the largest difference of posterior mean and sigma over the area.
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600]
 """
@@ -22,13 +22,11 @@ import argparse
 import math
 import statistics
 import time
-from dataclasses import replace
 
 import numpy as np
 import torch
 
 from bathyplan.config import MetricsConfig, RunConfig
-from bathyplan.map.posterior import matern52
 from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.registry import make_planner
@@ -49,7 +47,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plans", type=int, default=20)
     parser.add_argument("--warmup", type=float, default=600.0)
-    parser.add_argument("--slow-steps", type=int, default=1500)
+    parser.add_argument("--slow-steps", type=int, default=3000)
+    parser.add_argument("--slow-lr", type=float, default=0.05)
+    parser.add_argument("--real-beams", type=int, default=2000)
     args = parser.parse_args()
 
     scenario = load_scenario("sh2007-5ha")
@@ -84,59 +84,67 @@ def main() -> None:
     print(f"    paper (Jetson Orin): 3.5 + 10.7 + 0.8 = 15 s; median t_r here {median:.2f} s, "
           f"{15.0 / median:.1f}x faster; target <= 5 s: {'meets' if median <= 5 else 'MISSES'}")
 
-    # Conditioning: closed form against the slow way, on the same fantasised data.
+    # Conditioning: closed form against the slow way on the same data. The map's kernel and
+    # inducing points, q reset to the prior; data: real beams of the warm-up plus MBES beams
+    # fantasised along one edge. Fast: the closed-form update. Slow: GPyTorch's ELBO maximised
+    # over q by Adam, full batch (what retraining a child map does, without the hyperparameters).
     edge = DubinsPath([Pose(150.0, 350.0, 0.5), Pose(200.0, 420.0, 1.2)], 10.0)
-    swath = planner.swath
-    pts = swath_points(posterior, edge, swath, 4.0, 8)
-    mean, _ = posterior.predict_standardised(pts[:, 0], pts[:, 1])
-    t0 = time.perf_counter()
-    fast = posterior.condition(pts[:, 0], pts[:, 1], mean)
-    fast_s = time.perf_counter() - t0
+    pts = swath_points(posterior, edge, planner.swath, 4.0, 8)
+    fantasy, _ = posterior.predict_standardised(pts[:, 0], pts[:, 1])
+    pick = rng.choice(online.num_data, size=args.real_beams, replace=False)
+    real_xy = online._x[pick] * online.scale + online.origin
+    real_z = (online._z[pick] - online.output_mean) / online.output_scale
+    x = np.concatenate([real_xy[:, 0], pts[:, 0]])
+    y = np.concatenate([real_xy[:, 1], pts[:, 1]])
+    values = np.concatenate([real_z, fantasy])
 
-    slow_map = OnlineMap(scenario.area, MapConfig(), seed=0)
+    slow_map = OnlineMap(scenario.area, MapConfig(dtype="float64", uncertain_inputs=False),
+                         seed=0)
     slow_map.model.load_state_dict(online.model.state_dict())
     slow_map.likelihood.load_state_dict(online.likelihood.state_dict())
+    slow_map.model.double()
+    slow_map.likelihood.double()
     slow_map.output_mean, slow_map.output_scale = online.output_mean, online.output_scale
-    # The slow way keeps q(v) of the root as its prior term: minimise
-    # -E_q[log p(y | f)] + KL(q || q_root) with Adam, which has the same optimum.
-    strategy = slow_map.model.variational_strategy
-    dist = strategy._variational_distribution
-    root_mean = dist.variational_mean.detach().clone().double()
-    root_chol = torch.tril(dist.chol_variational_covar.detach()).double()
-    chol_kuu = posterior.chol_kuu.double()
-    z = posterior.inducing.double()
-    k_xu = matern52(posterior.normalise(pts[:, 0], pts[:, 1]).double(), z, posterior.lengthscale,
-                    posterior.outputscale)
-    b = torch.linalg.solve_triangular(chol_kuu, k_xu.mT, upper=False).mT
-    y = torch.as_tensor(mean, dtype=torch.float64) - posterior.constant
-    m = root_mean.clone().requires_grad_(True)
-    raw = root_chol.clone().requires_grad_(True)
-    optimizer = torch.optim.Adam([m, raw], lr=0.01)
-    root_inv = torch.cholesky_inverse(root_chol)
-    logdet_root = 2 * torch.log(torch.diagonal(root_chol)).sum()
+    dist = slow_map.model.variational_strategy._variational_distribution
+    with torch.no_grad():
+        dist.variational_mean.zero_()
+        dist.chol_variational_covar.copy_(torch.eye(len(dist.variational_mean),
+                                                    dtype=torch.float64))
+    prior = slow_map.posterior(torch.float64)
     t0 = time.perf_counter()
-    for _ in range(args.slow_steps):
-        optimizer.zero_grad()
-        s_chol = torch.tril(raw)
-        cov = s_chol @ s_chol.mT
-        fit = ((y - b @ m) ** 2).sum() + torch.einsum("ij,jk,ik->", b, cov, b)
-        diff = m - root_mean
-        kl = 0.5 * (torch.trace(root_inv @ cov) + diff @ root_inv @ diff - len(m)
-                    + logdet_root - 2 * torch.log(torch.diagonal(s_chol).abs()).sum())
-        loss = fit / (2 * posterior.noise) + kl
-        loss.backward()
-        optimizer.step()
+    fast = prior.condition(x, y, values)
+    fast_s = time.perf_counter() - t0
+
+    for param in (*slow_map.model.hyperparameters(), *slow_map.likelihood.parameters()):
+        param.requires_grad_(False)
+    slow_map.model.variational_strategy.inducing_points.requires_grad_(False)
+    slow_map._size = len(values)
+    inputs = torch.as_tensor((np.stack([x, y], 1) - slow_map.origin) / slow_map.scale)
+    slow_map._minibatch = lambda: (inputs, torch.as_tensor(values))
+    slow_map.optimizer = torch.optim.Adam(slow_map.model.variational_parameters(),
+                                          lr=args.slow_lr)
+    t0 = time.perf_counter()
+    slow_map.train(args.slow_steps)
     slow_s = time.perf_counter() - t0
-    slow = replace(posterior, mean_v=m.detach().to(posterior.dtype),
-                   chol_s=torch.tril(raw.detach()).to(posterior.dtype), _alpha=None, _a=None)
+    slow = slow_map.posterior(torch.float64)
+    # The negative ELBO at the slow way's q and at the closed form's q, on the same data: the
+    # closed form is the optimum, so its value is the lower.
+    with torch.no_grad():
+        slow_loss = float(slow_map._loss(*slow_map._minibatch()))
+        dist.variational_mean.copy_(fast.mean_v)
+        dist.chol_variational_covar.copy_(fast.chol_s)
+        fast_loss = float(slow_map._loss(*slow_map._minibatch()))
+
     gx, gy = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 75))
     fm, fs = fast.predict(gx, gy)
     sm, ss = slow.predict(gx, gy)
-    print(f"conditioning on {len(pts)} fantasised beams: closed form {fast_s * 1e3:.1f} ms, "
-          f"slow way ({args.slow_steps} Adam steps) {slow_s:.1f} s "
-          f"({slow_s / fast_s:,.0f}x); max |mean diff| {np.abs(fm - sm).max():.4f} m, "
-          f"max |sigma diff| {np.abs(fs - ss).max():.4f} m")
-
+    print(f"conditioning on {len(values)} beams ({len(pts)} fantasised): closed form "
+          f"{fast_s * 1e3:.1f} ms, slow way ({args.slow_steps} Adam steps on the ELBO) "
+          f"{slow_s:.1f} s ({slow_s / fast_s:,.0f}x); |mean diff| median "
+          f"{np.median(np.abs(fm - sm)):.4f} m, max {np.abs(fm - sm).max():.4f} m; "
+          f"|sigma diff| median {np.median(np.abs(fs - ss)):.4f} m, max "
+          f"{np.abs(fs - ss).max():.4f} m (mean sigma {fs.mean():.4f} m); negative ELBO: slow "
+          f"{slow_loss:.5f}, closed form {fast_loss:.5f}")
 
 if __name__ == "__main__":
     main()
