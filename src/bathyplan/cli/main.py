@@ -64,6 +64,17 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--every", type=int, default=1, help="use every N-th checkpoint")
     evaluate.add_argument("--out", type=Path, help="CSV to write (default RUN_DIR/metrics_strideN.csv)")
 
+    campaign = sub.add_parser("campaign", help="many seeds x planners x scenarios, resumable")
+    campaign.add_argument("--scenarios", required=True, help="comma-separated scenario names")
+    campaign.add_argument("--planners", required=True, help="comma-separated planner names")
+    campaign.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    campaign.add_argument("--out", type=Path, required=True, help="campaign folder")
+    campaign.add_argument("--budget", type=float,
+                          help="distance budget, m (default: each scenario's lawn-mower length)")
+    campaign.add_argument("--config", type=Path, help="TOML configuration for every run")
+    campaign.add_argument("--workers", type=int, help="parallel runs (default: one per core)")
+    campaign.add_argument("--no-progress", action="store_true")
+
     sub.add_parser("scenarios", help="list the named scenarios")
     return parser
 
@@ -139,6 +150,29 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from bathyplan.experiments.campaign import campaign_runs, run_campaign
+
+    config = RunConfig.from_dict(read_toml(args.config) if args.config else {})
+    if args.budget is not None:
+        config = config.replace("survey", budget=args.budget)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers must be at least 1")
+    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    for name in scenarios:
+        if name not in NAMED_SCENARIOS:
+            raise ConfigError(f"unknown scenario {name!r}; choose from {', '.join(NAMED_SCENARIOS)}")
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    specs = campaign_runs(scenarios, planners, args.seeds)
+    results = run_campaign(specs, args.out, config, args.workers, progress=not args.no_progress)
+    failed = [r for r in results if r["status"] == "failed"]
+    done = sum(r["status"] == "done" for r in results)
+    skipped = sum(r["status"] == "skipped" for r in results)
+    print(f"bathyplan: campaign {args.out}: {done} run, {skipped} already complete, "
+          f"{len(failed)} failed" + (f" (see {args.out / 'failed'})" if failed else ""))
+    return 1 if failed else 0
+
+
 def cmd_scenarios(_: argparse.Namespace) -> int:
     for name, spec in NAMED_SCENARIOS.items():
         x0, x1, y0, y1 = spec.area
@@ -151,7 +185,8 @@ def cmd_scenarios(_: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
-    commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate}
+    commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate,
+                "campaign": cmd_campaign}
     try:
         return commands[args.command](args)
     except BathyplanError as exc:

@@ -1,0 +1,1 @@
+"""Experiments: campaigns of many independent survey runs."""

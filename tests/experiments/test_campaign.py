@@ -1,0 +1,93 @@
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bathyplan.cli.main import main
+
+TINY = """
+[sonar]
+n_beams = 16
+ping_rate = 2.0
+[map]
+num_inducing = 16
+minibatch = 128
+steps_per_second = 0.5
+[metrics]
+interval = 100.0
+stride = 8
+save_checkpoints = false
+[bo]
+num_restarts = 1
+raw_samples = 16
+maxiter = 10
+mc_samples = 16
+heading_initial = 4
+heading_iterations = 1
+"""
+
+
+def _campaign(tmp_path, out, extra=(), config=TINY):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(config)
+    return ["campaign", "--scenarios", "synthetic", "--planners", "lawnmower,myopic",
+            "--seeds", "2", "--budget", "150", "--out", str(out), "--config", str(cfg),
+            "--workers", "2", "--no-progress", *extra]
+
+
+def _finished(out):
+    return sorted(str(p.parent.relative_to(out)) for p in out.glob("*/*/seed*/summary.json"))
+
+
+def test_campaign_runs_every_combination_and_resumes(tmp_path, capsys):
+    out = tmp_path / "camp"
+    assert main(_campaign(tmp_path, out)) == 0
+    expected = [f"synthetic/{p}/seed{k:03d}" for p in ("lawnmower", "myopic") for k in (0, 1)]
+    assert _finished(out) == expected
+    first = json.loads((out / "synthetic/myopic/seed001/summary.json").read_text())
+    assert first["distance_m"] >= 150 and (out / "synthetic/myopic/seed001/metrics.csv").is_file()
+
+    # A killed run leaves a staging folder and no finished folder: both are redone.
+    (out / ".incomplete" / "synthetic__myopic__seed000-dead").mkdir(parents=True)
+    (out / ".incomplete" / "synthetic__myopic__seed000-dead" / "beams.npz").write_text("x")
+    shutil.rmtree(out / "synthetic/myopic/seed000")
+    capsys.readouterr()
+    assert main(_campaign(tmp_path, out)) == 0
+    assert "1 run, 3 already complete, 0 failed" in capsys.readouterr().out
+    assert _finished(out) == expected and not any((out / ".incomplete").iterdir())
+
+
+def test_a_failing_run_is_recorded_and_does_not_stop_the_campaign(tmp_path):
+    out = tmp_path / "camp"
+    broken = TINY.replace("[map]\n", '[map]\ndevice = "meta"\n')
+    assert main(_campaign(tmp_path, out, config=broken)) == 1
+    failures = sorted(p.name for p in (out / "failed").glob("*.json"))
+    assert len(failures) == 4 and _finished(out) == []
+    assert "error" in json.loads((out / "failed" / failures[0]).read_text())
+
+
+def test_sigkill_then_restart_completes_without_redoing_or_losing_runs(tmp_path):
+    out = tmp_path / "camp"
+    argv = [sys.executable, "-m", "bathyplan.cli.main", *_campaign(tmp_path, out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and len(_finished(out)) < 1:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {run: (out / run / "summary.json").stat().st_mtime_ns for run in _finished(out)}
+    if len(before) == 4:
+        pytest.skip("the campaign finished before it could be killed")
+    assert len(before) >= 1
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert f"{4 - len(before)} run, {len(before)} already complete" in done.stdout
+    assert len(_finished(out)) == 4
+    for run, mtime in before.items():  # finished runs were not redone
+        assert (out / run / "summary.json").stat().st_mtime_ns == mtime
