@@ -91,3 +91,34 @@ def test_sigkill_then_restart_completes_without_redoing_or_losing_runs(tmp_path)
     assert len(_finished(out)) == 4
     for run, mtime in before.items():  # finished runs were not redone
         assert (out / run / "summary.json").stat().st_mtime_ns == mtime
+
+
+def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
+    import csv
+
+    import numpy as np
+
+    out = tmp_path / "camp"
+    assert main(_campaign(tmp_path, out)) == 0
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.md").is_file() and (out / "figure3_synthetic.png").stat().st_size > 5000
+    rows = {r["planner"]: r for r in csv.DictReader((out / "summary.csv").open())}
+
+    def metrics(planner, seed):
+        return np.loadtxt(out / f"synthetic/{planner}/seed{seed:03d}/metrics.csv", delimiter=",",
+                          skiprows=1)
+
+    lm = [metrics("lawnmower", k) for k in (0, 1)]
+    my = [metrics("myopic", k) for k in (0, 1)]
+    lm_final = np.mean([m[-1, 3] for m in lm])
+    threshold = lm_final + 0.02 * np.mean([m[0, 3] for m in lm])
+    assert float(rows["lawnmower"]["final_rmse_m"]) == pytest.approx(lm_final)
+    gap = (np.mean([m[-1, 3] for m in my]) - lm_final) / np.mean([m[0, 3] for m in lm])
+    assert float(rows["myopic"]["residual_gap"]) == pytest.approx(gap)
+    finishes = [m[np.argmax(m[:, 3] <= threshold), 0] for m in my if (m[:, 3] <= threshold).any()]
+    expected = np.mean(finishes) if finishes else float("nan")
+    assert float(rows["myopic"]["distance_to_finish_m"]) == pytest.approx(expected, nan_ok=True)
+    coverage = np.mean([m[-1, 4] for m in my])
+    assert float(rows["myopic"]["final_coverage"]) == pytest.approx(coverage, abs=1e-4)
+    shares = [float(v) for k, v in rows["myopic"].items() if k.startswith("plans_") and v]
+    assert sum(shares) == pytest.approx(1.0)

@@ -75,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--workers", type=int, help="parallel runs (default: one per core)")
     campaign.add_argument("--no-progress", action="store_true")
 
+    report = sub.add_parser("report", help="report.md, figures and summary.csv of a campaign")
+    report.add_argument("campaign_dir", type=Path)
+
     sub.add_parser("scenarios", help="list the named scenarios")
     return parser
 
@@ -173,6 +176,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from bathyplan.experiments.report import write_report
+
+    print(f"bathyplan: wrote {write_report(args.campaign_dir)}")
+    return 0
+
+
 def cmd_scenarios(_: argparse.Namespace) -> int:
     for name, spec in NAMED_SCENARIOS.items():
         x0, x1, y0, y1 = spec.area
@@ -186,7 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate,
-                "campaign": cmd_campaign}
+                "campaign": cmd_campaign, "report": cmd_report}
     try:
         return commands[args.command](args)
     except BathyplanError as exc:

@@ -1,0 +1,163 @@
+"""``bathyplan report DIR``: figures and tables of a campaign, recomputed from its run folders.
+
+- Figure 3 of the paper per scenario: mean, best and worst RMSE against distance per planner
+  (best and worst by final RMSE), with the lawn-mower's final level marked.
+- Table II: each planner component's time (mean ± std over all plans) and t_r.
+- A summary per scenario and planner (SPEC §5): distance to finish, the first d with
+  RMSE(d) <= RMSE_LM(final) + 0.02 RMSE(0), and the saving 1 - d_finish / d_LM; the residual
+  error gap (final RMSE minus the lawn-mower's) as a share of RMSE(0); final coverage; and the
+  share of plans per outcome. Written to ``report.md`` and ``summary.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import Counter
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from bathyplan.errors import DataError
+from bathyplan.survey.mapping import read_metrics
+
+TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
+          ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
+
+
+def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
+    """Finished runs grouped by (scenario, planner): metrics, summary and plans of each."""
+    runs: dict[tuple[str, str], list[dict]] = {}
+    for summary_path in sorted(root.glob("*/*/seed*/summary.json")):
+        folder = summary_path.parent
+        if not (folder / "metrics.csv").is_file():
+            continue
+        scenario, planner = folder.parent.parent.name, folder.parent.name
+        plans = [json.loads(line) for line in (folder / "plans.jsonl").read_text().splitlines()]
+        runs.setdefault((scenario, planner), []).append({
+            "seed": folder.name, "metrics": read_metrics(folder / "metrics.csv"),
+            "summary": json.loads(summary_path.read_text()), "plans": plans})
+    if not runs:
+        raise DataError(f"{root} holds no finished runs with metrics")
+    return runs
+
+
+def distance_to_finish(metrics: dict[str, np.ndarray], threshold: float) -> float:
+    """First distance with RMSE <= threshold (NaN if never)."""
+    hit = np.nonzero(metrics["rmse_m"] <= threshold)[0]
+    return float(metrics["distance_m"][hit[0]]) if hit.size else float("nan")
+
+
+def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
+    """One row per (scenario, planner), means over seeds."""
+    rows = []
+    for (scenario, planner), group in sorted(runs.items()):
+        lawnmower = runs.get((scenario, "lawnmower"))
+        rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in group]))
+        finish = saving = gap = float("nan")
+        if lawnmower:
+            lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
+            lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
+            lm_rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
+            threshold = lm_final + 0.02 * lm_rmse0
+            finishes = [distance_to_finish(r["metrics"], threshold) for r in group]
+            finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
+            saving = 1.0 - finish / lm_length
+            gap = (np.mean([r["metrics"]["rmse_m"][-1] for r in group]) - lm_final) / lm_rmse0
+        outcomes = Counter(p.get("outcome", "lawnmower") for r in group for p in r["plans"])
+        total = sum(outcomes.values())
+        rows.append({
+            "scenario": scenario, "planner": planner, "seeds": len(group),
+            "rmse0_m": rmse0,
+            "final_rmse_m": float(np.mean([r["metrics"]["rmse_m"][-1] for r in group])),
+            "distance_to_finish_m": finish, "saving": saving, "residual_gap": gap,
+            "finished_runs": sum(np.isfinite(distance_to_finish(r["metrics"], threshold))
+                                 for r in group) if lawnmower else 0,
+            "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
+            **{f"plans_{k.replace(' ', '_')}": v / total for k, v in sorted(outcomes.items())},
+        })
+    return rows
+
+
+def figure3(runs: dict[tuple[str, str], list[dict]], scenario: str, path: Path) -> None:
+    """Mean, best and worst RMSE against distance per planner on one scenario."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    colours = {"lawnmower": "tab:purple", "myopic": "tab:red", "nonmyopic": "tab:blue"}
+    for (name, planner), group in sorted(runs.items()):
+        if name != scenario:
+            continue
+        grid = np.unique(np.concatenate([r["metrics"]["distance_m"] for r in group]))
+        curves = np.array([np.interp(grid, r["metrics"]["distance_m"], r["metrics"]["rmse_m"],
+                                     right=np.nan) for r in group])
+        colour = colours.get(planner, None)
+        ax.plot(grid, np.nanmean(curves, 0), color=colour, lw=1.8, label=f"{planner} (mean)")
+        finals = [r["metrics"]["rmse_m"][-1] for r in group]
+        for k, style in ((int(np.argmin(finals)), ":"), (int(np.argmax(finals)), "--")):
+            ax.plot(grid, curves[k], color=colour, lw=0.9, ls=style)
+        if planner == "lawnmower":
+            ax.axhline(float(np.mean(finals)), color=colour, lw=0.8, ls="-.",
+                       label="lawn-mower final level")
+    ax.plot([], [], color="grey", ls=":", label="best run")
+    ax.plot([], [], color="grey", ls="--", label="worst run")
+    ax.set_xlabel("distance travelled (m)")
+    ax.set_ylabel("RMSE against ground truth (m)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{scenario}: map error against distance", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def timing_table(runs: dict[tuple[str, str], list[dict]]) -> list[tuple[str, str, str]]:
+    """(planner, component, 'mean ± std s') over all plans that timed that component."""
+    out = []
+    for planner in sorted({p for _, p in runs}):
+        plans = [p for (_, name), group in runs.items() if name == planner for r in group
+                 for p in r["plans"] if "timing" in p]
+        for key, label in TIMING:
+            values = [p["timing"][key] for p in plans if key in p["timing"]]
+            if values:
+                out.append((planner, label, f"{np.mean(values):.3f} ± {np.std(values):.3f}"))
+    return out
+
+
+def write_report(root: Path) -> Path:
+    """Write ``report.md``, its figures and ``summary.csv``; returns the report's path."""
+    runs = load_runs(root)
+    rows = summarise(runs)
+    with (root / "summary.csv").open("w", newline="") as fh:
+        keys = sorted({k for row in rows for k in row}, key=lambda k: (k.startswith("plans_"), k))
+        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = [f"# Campaign report: {root}", ""]
+    for scenario in sorted({s for s, _ in runs}):
+        figure = root / f"figure3_{scenario}.png"
+        figure3(runs, scenario, figure)
+        lines += [f"## {scenario}", "", f"![Figure 3]({figure.name})", "",
+                  "| planner | seeds | final RMSE (m) | distance to finish (m) | saving | "
+                  "residual gap (% RMSE(0)) | final coverage | plans per outcome |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for row in (r for r in rows if r["scenario"] == scenario):
+            shares = ", ".join(f"{k[6:].replace('_', ' ')} {100 * v:.0f} %"
+                               for k, v in row.items() if k.startswith("plans_"))
+            lines.append(
+                f"| {row['planner']} | {row['seeds']} | {row['final_rmse_m']:.3f} | "
+                f"{row['distance_to_finish_m']:.0f} | {100 * row['saving']:.1f} % | "
+                f"{100 * row['residual_gap']:.2f} | {100 * row['final_coverage']:.1f} % | "
+                f"{shares} |")
+        lines.append("")
+    lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
+              "| planner | component | time |", "| --- | --- | --- |"]
+    lines += [f"| {p} | {c} | {t} |" for p, c, t in timing_table(runs)]
+    lines += ["", "Distance to finish: the first d with RMSE(d) <= RMSE_LM(final) + 0.02 RMSE(0) "
+              "(mean over the runs that reach it; NaN if none); saving = 1 - d_finish / d_LM.", ""]
+    report = root / "report.md"
+    report.write_text("\n".join(lines))
+    return report
