@@ -122,3 +122,23 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["final_coverage"]) == pytest.approx(coverage, abs=1e-4)
     shares = [float(v) for k, v in rows["myopic"].items() if k.startswith("plans_") and v]
     assert sum(shares) == pytest.approx(1.0)
+
+
+def test_ray_and_process_pool_give_identical_metrics(tmp_path):
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    runs = {}
+    for backend in ("local", "ray"):
+        out = tmp_path / backend
+        argv = ["campaign", "--scenarios", "synthetic", "--planners",
+                "lawnmower,myopic,nonmyopic", "--seeds", "2", "--budget", "120", "--out",
+                str(out), "--config", str(cfg), "--workers", "2", "--no-progress",
+                "--backend", backend]
+        assert main(argv) == 0
+        runs[backend] = out
+    finished = _finished(runs["local"])
+    assert len(finished) == 6 and _finished(runs["ray"]) == finished
+    for run in finished:
+        a = (runs["local"] / run / "metrics.csv").read_bytes()
+        assert a == (runs["ray"] / run / "metrics.csv").read_bytes(), run

@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help="distance budget, m (default: each scenario's lawn-mower length)")
     campaign.add_argument("--config", type=Path, help="TOML configuration for every run")
     campaign.add_argument("--workers", type=int, help="parallel runs (default: one per core)")
+    campaign.add_argument("--backend", choices=["local", "ray"], default="local",
+                          help="local process pool (default) or Ray")
+    campaign.add_argument("--address", help="Ray cluster to join (default: start a local one)")
     campaign.add_argument("--no-progress", action="store_true")
 
     report = sub.add_parser("report", help="report.md, figures and summary.csv of a campaign")
@@ -167,7 +170,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             raise ConfigError(f"unknown scenario {name!r}; choose from {', '.join(NAMED_SCENARIOS)}")
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     specs = campaign_runs(scenarios, planners, args.seeds)
-    results = run_campaign(specs, args.out, config, args.workers, progress=not args.no_progress)
+    results = run_campaign(specs, args.out, config, args.workers, progress=not args.no_progress,
+                           backend=args.backend, address=args.address)
     failed = [r for r in results if r["status"] == "failed"]
     done = sum(r["status"] == "done" for r in results)
     skipped = sum(r["status"] == "skipped" for r in results)

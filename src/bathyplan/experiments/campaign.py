@@ -6,7 +6,9 @@ folder in place is always a finished run. Started again, a campaign skips finish
 redoes everything else; leftovers of killed runs are deleted first. A run that fails is recorded
 in ``DIR/failed/`` with its error and does not stop the others.
 
-Backend: a local process pool (one worker per core by default, one torch thread per worker).
+Backends: a local process pool (one worker per core by default, one torch thread per worker),
+or Ray (``ray.init()`` of a local instance, or ``address`` to join a running cluster); a seed gives
+the same results on both in the ``fixed`` clock mode.
 """
 
 from __future__ import annotations
@@ -95,43 +97,88 @@ def run_one(spec: RunSpec, root: Path, config: RunConfig) -> dict[str, Any]:
 
 def run_campaign(
     specs: Sequence[RunSpec], root: Path, config: RunConfig, workers: int | None = None,
-    progress: bool = True,
+    progress: bool = True, backend: str = "local", address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume) a campaign; returns one status record per run.
 
     Budgets: map-based planners without a budget get their scenario's lawn-mower length,
     computed once here so every seed of a scenario shares it.
+
+    Args:
+        backend: ``local`` (process pool) or ``ray``.
+        address: Ray cluster address (``ray`` backend); default start a local instance.
     """
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"unknown backend {backend!r}; choose local or ray")
     root.mkdir(parents=True, exist_ok=True)
     shutil.rmtree(root / INCOMPLETE, ignore_errors=True)  # leftovers of killed runs
     shutil.rmtree(root / "failed", ignore_errors=True)  # failures are retried
     budgets = _budgets(specs, config)
+    jobs = [(spec, budgets.get(spec.scenario, config) if spec.planner in MAP_PLANNERS
+             else config) for spec in specs]
     workers = workers or os.cpu_count() or 1
-    pending = list(specs)
-    results: list[dict[str, Any]] = []
-    counts = {"done": 0, "skipped": 0, "failed": 0}
     bar = tqdm(total=len(specs), unit="run", disable=not progress, desc="campaign")
+    counts = {"done": 0, "skipped": 0, "failed": 0}
+    results: list[dict[str, Any]] = []
+    started = time.perf_counter()
+
+    def record(result: dict[str, Any], running: int) -> None:
+        results.append(result)
+        counts[result["status"]] += 1
+        bar.update(1)
+        finished = counts["done"] + counts["failed"]
+        left = len(specs) - len(results)
+        eta = (time.perf_counter() - started) / finished * left / max(workers, 1) * max(
+            min(workers, left), 1) if finished else float("nan")
+        bar.set_postfix_str(f"done {counts['done']} skipped {counts['skipped']} running "
+                            f"{running} failed {counts['failed']} left ~{eta / 60:.1f} min")
+
+    try:
+        if backend == "ray":
+            _run_on_ray(jobs, root, workers, address, record)
+        else:
+            _run_on_pool(jobs, root, workers, record)
+    finally:
+        bar.close()
+    (root / "campaign.json").write_text(json.dumps(
+        {"runs": [s.label for s in specs], "results": results}, indent=2))
+    return results
+
+
+def _run_on_pool(jobs, root: Path, workers: int, record) -> None:
+    pending = list(jobs)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         running = {}
         while pending or running:
             while pending and len(running) < workers:
-                spec = pending.pop(0)
-                run_config = budgets.get(spec.scenario, config) if spec.planner in MAP_PLANNERS \
-                    else config
+                spec, run_config = pending.pop(0)
                 running[pool.submit(run_one, spec, root, run_config)] = spec
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in finished:
                 running.pop(future)
-                result = future.result()
-                results.append(result)
-                counts[result["status"]] += 1
-                bar.update(1)
-                bar.set_postfix_str(f"done {counts['done']} skipped {counts['skipped']} "
-                                    f"running {len(running)} failed {counts['failed']}")
-    bar.close()
-    (root / "campaign.json").write_text(json.dumps(
-        {"runs": [s.label for s in specs], "results": results}, indent=2))
-    return results
+                record(future.result(), len(running))
+
+
+def _run_on_ray(jobs, root: Path, workers: int, address: str | None, record) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("the ray backend needs Ray: pip install 'bathyplan[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(run_one)
+        refs = [remote.remote(spec, root, run_config) for spec, run_config in jobs]
+        while refs:
+            done, refs = ray.wait(refs, num_returns=1)
+            record(ray.get(done[0]), len(refs))
+    finally:
+        if started_here:
+            ray.shutdown()
 
 
 def _budgets(specs: Sequence[RunSpec], config: RunConfig) -> dict[str, RunConfig]:
