@@ -26,7 +26,10 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/bathyplan survey --scenario sh2007-5ha --planner lawnmower --seed 0 --out runs/demo-lm5
+	$(BIN)/bathyplan campaign --scenarios synthetic --planners lawnmower,myopic,nonmyopic \
+		--seeds 2 --config configs/demo.toml --out runs/demo
+	$(BIN)/bathyplan report runs/demo
+	@echo "Report: runs/demo/report.md (figures and summary.csv beside it)"
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

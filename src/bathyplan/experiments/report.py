@@ -2,6 +2,9 @@
 
 - Figure 3 of the paper per scenario: mean, best and worst RMSE against distance per planner
   (best and worst by final RMSE), with the lawn-mower's final level marked.
+- Figure 4: the map posterior and path at a third, two thirds and all of the lawn-mower's length,
+  the non-myopic planner (or the first other planner) against the lawn-mower, from the saved map
+  checkpoints of seed 0.
 - Table II: each planner component's time (mean ± std over all plans) and t_r.
 - A summary per scenario and planner (SPEC §5): distance to finish, the first d with
   RMSE(d) <= RMSE_LM(final) + 0.02 RMSE(0), and the saving 1 - d_finish / d_LM; the residual
@@ -114,6 +117,51 @@ def figure3(runs: dict[tuple[str, str], list[dict]], scenario: str, path: Path) 
     plt.close(fig)
 
 
+def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
+    """Time-lapse of map mean and path, ``planner`` against the lawn-mower (seed 0).
+
+    Returns False when the runs or their checkpoints are missing.
+    """
+    from bathyplan.map.svgp import OnlineMap
+    from bathyplan.survey.evaluate import load_run_scenario
+    from bathyplan.survey.outputs import map_window, predict_window, window_extent
+
+    folders = [root / scenario / name / "seed000" for name in (planner, "lawnmower")]
+    if not all((f / "checkpoints").is_dir() and any((f / "checkpoints").iterdir())
+               for f in folders):
+        return False
+    world, config = load_run_scenario(folders[1])
+    length = json.loads((folders[1] / "summary.json").read_text())["distance_m"]
+    moments = [length / 3, 2 * length / 3, length]
+    rows, cols = map_window(world)
+    extent = window_extent(world, rows, cols)
+    truth = world.bathymetry.elevation[rows, cols]
+    vmin, vmax = np.nanpercentile(truth, [1, 99])
+    fig, axes = plt.subplots(2, 4, figsize=(16, 8.5), sharex=True, sharey=True)
+    for row, folder in enumerate(folders):
+        online = OnlineMap(world.area, config.map, world.bathymetry.elevation_range)
+        checkpoints = sorted((float(p.stem[4:-1]), p) for p in (folder / "checkpoints").glob(
+            "map_*m.pt"))
+        track = np.loadtxt(folder / "trajectory_true.csv", delimiter=",", skiprows=1, ndmin=2)
+        axes[row, 0].imshow(truth, origin="lower", extent=extent, vmin=vmin, vmax=vmax)
+        axes[row, 0].set_title("ground truth", fontsize=9)
+        for k, moment in enumerate(moments, start=1):
+            distance, checkpoint = min(checkpoints, key=lambda c: abs(c[0] - moment))
+            online.load(checkpoint)
+            mean, _ = predict_window(online, world)
+            ax = axes[row, k]
+            ax.imshow(mean, origin="lower", extent=extent, vmin=vmin, vmax=vmax)
+            done = track[track[:, 1] <= distance]
+            ax.plot(done[:, 2], done[:, 3], color="black", lw=0.7)
+            ax.set_title(f"{folder.parent.name}: map after {distance:,.0f} m", fontsize=9)
+    for ax in axes.ravel():
+        ax.set_aspect("equal")
+    fig.suptitle(f"{scenario}: map posterior mean and path (black), seed 0", fontsize=11)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
 def timing_table(runs: dict[tuple[str, str], list[dict]]) -> list[tuple[str, str, str]]:
     """(planner, component, 'mean ± std s') over all plans that timed that component."""
     out = []
@@ -140,7 +188,15 @@ def write_report(root: Path) -> Path:
     for scenario in sorted({s for s, _ in runs}):
         figure = root / f"figure3_{scenario}.png"
         figure3(runs, scenario, figure)
-        lines += [f"## {scenario}", "", f"![Figure 3]({figure.name})", "",
+        lines += [f"## {scenario}", "", f"![Figure 3]({figure.name})", ""]
+        planners = {p for s, p in runs if s == scenario}
+        other = "nonmyopic" if "nonmyopic" in planners else next(
+            (p for p in sorted(planners) if p != "lawnmower"), None)
+        if other and "lawnmower" in planners:
+            lapse = root / f"figure4_{scenario}.png"
+            if figure4(root, scenario, other, lapse):
+                lines += [f"![Figure 4]({lapse.name})", ""]
+        lines += [
                   "| planner | seeds | final RMSE (m) | distance to finish (m) | saving | "
                   "residual gap (% RMSE(0)) | final coverage | plans per outcome |",
                   "| --- | --- | --- | --- | --- | --- | --- | --- |"]
