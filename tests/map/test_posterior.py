@@ -16,12 +16,13 @@ def _data(n, seed):
 
 def _prior_map():
     online = OnlineMap(AREA, MapConfig(num_inducing=16, dtype="float64", uncertain_inputs=False),
+                       depth_range=(-20.0, -10.0),
                        seed=0)
     x, y, z = _data(10, 0)
     online.add_beams(x, y, z, np.zeros((10, 3)))  # fixes the output standardisation only
     online.output_mean, online.output_scale = -15.0, 1.0
     model = online.model
-    model.covar_module.base_kernel.lengthscale = 0.15
+    model.covar_module.base_kernel.lengthscale = 0.3
     model.covar_module.outputscale = 1.0
     online.likelihood.noise = 0.01
     dist = model.variational_strategy._variational_distribution

@@ -77,7 +77,7 @@ def test_saved_and_loaded_map_predicts_identically(tmp_path):
     online.add_beams(*_beams(2000))
     online.train(30)
     online.save(tmp_path / "map.pt")
-    other = OnlineMap(AREA, online.config, seed=5)
+    other = OnlineMap(AREA, online.config, depth_range=(-20.0, -10.0), seed=5)
     other.load(tmp_path / "map.pt")
     x, y, _, _ = _beams(300, seed=4)
     for a, b in zip(online.predict(x, y), other.predict(x, y), strict=True):

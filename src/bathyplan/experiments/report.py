@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bathyplan.errors import DataError
-from bathyplan.survey.mapping import read_metrics
+from bathyplan.survey.mapping import read_metrics, scenario_map
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
           ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
@@ -122,7 +122,6 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
 
     Returns False when the runs or their checkpoints are missing.
     """
-    from bathyplan.map.svgp import OnlineMap
     from bathyplan.survey.evaluate import load_run_scenario
     from bathyplan.survey.outputs import map_window, predict_window, window_extent
 
@@ -139,7 +138,7 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
     vmin, vmax = np.nanpercentile(truth, [1, 99])
     fig, axes = plt.subplots(2, 4, figsize=(16, 8.5), sharex=True, sharey=True)
     for row, folder in enumerate(folders):
-        online = OnlineMap(world.area, config.map, world.bathymetry.elevation_range)
+        online = scenario_map(world, config.map)
         checkpoints = sorted((float(p.stem[4:-1]), p) for p in (folder / "checkpoints").glob(
             "map_*m.pt"))
         track = np.loadtxt(folder / "trajectory_true.csv", delimiter=",", skiprows=1, ndmin=2)

@@ -9,6 +9,14 @@ Prediction uses ``mean = c + K_xu alpha`` and ``var = k + diag(K_xu A K_ux)`` wi
 posterior, rearranged so a batch costs two matrix products instead of a triangular solve against
 every point.
 
+Units. The map standardises elevations by its depth prior (``(z - output_mean) / output_scale``),
+so the mean of unseen seabed is ``constant`` and its prior standard deviation is
+``sqrt(outputscale)``. Planners work in *relative* units (:meth:`SparsePosterior.predict_relative`,
+:meth:`SparsePosterior.joint_relative`): the anomaly ``(mu - constant) / prior_std`` and
+``sigma / prior_std``, in which unseen seabed has mean 0 and sigma 1, whatever the seabed, the
+chart or the learned output scale. UCB = anomaly + sqrt(beta) sigma then ranks unsurveyed seabed
+(about sqrt(beta)) above surveyed seabed (a few units at most) at every point of a survey.
+
 Conditioning (:meth:`SparsePosterior.condition`) adds observations y at X with Gaussian noise
 s^2 by the closed-form optimal update of q for a Gaussian likelihood, the same as one natural-
 gradient step of size 1. With ``B = K_xu L^-T`` (the whitened projection),
@@ -88,6 +96,11 @@ class SparsePosterior:
     def dtype(self) -> torch.dtype:
         return self.chol_kuu.dtype
 
+    @property
+    def prior_std(self) -> float:
+        """Prior standard deviation of unseen seabed, standardised units."""
+        return math.sqrt(self.outputscale)
+
     def normalise(self, x: np.ndarray, y: np.ndarray) -> torch.Tensor:
         """Local points (any matching shapes) -> (n, 2) normalised tensor."""
         pts = (np.stack([np.ravel(x), np.ravel(y)], 1) - self.origin) / self.scale
@@ -117,6 +130,16 @@ class SparsePosterior:
         if include_noise:
             std = np.sqrt(std**2 + self.noise)
         return mean * self.output_scale + self.output_mean, std * self.output_scale
+
+    def predict_relative(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Anomaly and sigma in units of the prior sigma (unseen seabed: 0 and 1)."""
+        mean, std = self.predict_standardised(x, y)
+        return (mean - self.constant) / self.prior_std, std / self.prior_std
+
+    def joint_relative(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`joint` in relative units: mean (..., q) and covariance (..., q, q)."""
+        mean, cov = self.joint(points)
+        return (mean - self.constant) / self.prior_std, cov / self.outputscale
 
     def joint(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint posterior at local points, differentiable in ``points`` (for BoTorch).

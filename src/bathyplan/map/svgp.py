@@ -1,18 +1,41 @@
 """Online SVGP map with uncertain inputs (SPEC §3, the paper's Eq. 2).
 
-Model: a GPyTorch ``ApproximateGP`` with ``num_inducing`` learned inducing points initialised by a
-scrambled Sobol sequence over the survey area, a whitened ``VariationalStrategy`` with a
-``CholeskyVariationalDistribution``, a constant mean, ``ScaleKernel(MaternKernel(nu=2.5))`` and a
-Gaussian likelihood.
+Model: a GPyTorch ``ApproximateGP`` with ``num_inducing`` learned inducing points starting on a
+regular grid over the survey area's bounding box, a whitened ``VariationalStrategy`` with a
+``CholeskyVariationalDistribution``, a zero mean (the depth prior's centre),
+``ScaleKernel(MaternKernel(nu=2.5))`` and a Gaussian likelihood.
 
 Normalisation: inputs are mapped to the survey area's bounding box by one isotropic scale (the box's
 longer side maps to 1, so the Matérn lengthscale is isotropic in metres), never raw projected
-coordinates; outputs are standardised with the mean and standard deviation of the first beams the
-map receives (with a floor of ``min_output_scale`` metres so a flat start does not blow up).
+coordinates. Outputs are standardised by a :class:`DepthPrior`: the depth range a surveyor knows
+before the survey (a chart; in the simulator, robust percentiles of the ground truth inside the
+area, the same knowledge the lawn-mower's line spacing uses). It is fixed for the whole survey, so
+the planners' units never move: the prior mean of unseen seabed is 0 (the chart's centre) and its
+prior standard deviation is ``sqrt(outputscale)``, at least 1 (the chart's spread).
 
-Training: Adam on the minibatch ELBO with M beams drawn uniformly from all N_t beams so far and
+Why not the first beams: they describe one corner. Standardising by them (with a floor) made the
+prior of unseen seabed as narrow as that corner's relief, so the map was confidently wrong
+elsewhere and the UCB's mean term was dominated by the corner's offset (docs/design.md, "Map").
+
+Hyperparameters are bounded in metres, from the area and the map's size, never per scenario:
+the lengthscale lies between the inducing points' mean spacing ``sqrt(area / m)`` (shorter
+features cannot be represented, so the model must not claim them) and
+``max_lengthscale_fraction`` of the area's shorter side, or twice the spacing if that is more
+(longer ones let one survey line make the seabed far beside it look known); the output scale between 1 and 4 chart spreads squared (the prior never
+claims to know unseen seabed better than the chart does); the noise between ``min_noise_std``
+metres and one chart spread.
+
+Inducing points are learned and projected back into the area's bounding box (grown by
+``inducing_margin`` m) after every optimiser step: unconstrained, most of them left the area,
+where no beam will ever be. A fixed grid (``learn_inducing = false``) keeps them spread but was
+measured worse (docs/design.md, "Map").
+
+Training: the minibatch ELBO with M beams drawn uniformly from all N_t beams so far and
 ``num_data = N_t`` (not M); each step draws every input afresh from ``N(x_j, Omega_j)`` (uncertain
-inputs; switch off with ``uncertain_inputs = False``).
+inputs; switch off with ``uncertain_inputs = False``), with Adam. ``natural_gradient`` switches the
+variational distribution to GPyTorch's natural-gradient steps (``NGD``); measured on the synthetic
+lawn-mower it ends with a better map but drifts metres off over unsurveyed seabed mid-survey, so
+it is off by default (docs/design.md, "Map").
 
 Robustness: a Cholesky failure is retried once with a larger jitter; a failure that persists, or a
 non-finite loss, restores the last good state. Beams with non-finite values or a depth outside the
@@ -34,7 +57,6 @@ import linear_operator
 import numpy as np
 import torch
 from linear_operator.utils.errors import NotPSDError
-from scipy.stats import qmc
 
 from bathyplan.errors import ConfigError
 from bathyplan.map.posterior import SparsePosterior, matern52
@@ -48,11 +70,20 @@ class MapConfig:
     Attributes:
         num_inducing: inducing points (paper: 250).
         minibatch: beams per training step, M (paper: 1024).
-        learning_rate: Adam's step size.
+        learning_rate: Adam's step size (hyperparameters and inducing points).
+        natural_gradient: natural-gradient steps for the variational distribution (else Adam
+            on a Cholesky-parameterised one, the paper's).
+        natural_learning_rate: natural-gradient step of the variational distribution.
         steps_per_second: optimiser steps per simulated second of survey.
         uncertain_inputs: draw each input from N(x_j, Omega_j) at every step.
-        initial_lengthscale: initial Matérn lengthscale, m.
-        min_output_scale: floor of the output standardisation's scale, m.
+        initial_lengthscale: initial Matérn lengthscale, m (clipped into its bounds).
+        max_lengthscale_fraction: upper bound of the lengthscale as a share of the area's
+            shorter side (at least twice the inducing spacing).
+        min_noise_std: lower bound of the likelihood's noise standard deviation, m.
+        learn_inducing: learn the inducing points' locations (projected back into the area after
+            each step) instead of keeping the regular layout.
+        inducing_margin: learned inducing points are kept inside the area's bounding box grown by this,
+            m (at most a swath width).
         depth_margin: beams deeper or shallower than the ground truth's range by more than this
             are rejected, m.
         jitter_retry: Cholesky jitter of the retry after a failure.
@@ -64,10 +95,15 @@ class MapConfig:
     num_inducing: int = 250
     minibatch: int = 1024
     learning_rate: float = 0.02
+    natural_gradient: bool = False
+    natural_learning_rate: float = 0.1
     steps_per_second: float = 2.0
     uncertain_inputs: bool = True
-    initial_lengthscale: float = 10.0
-    min_output_scale: float = 0.5
+    initial_lengthscale: float = 20.0
+    max_lengthscale_fraction: float = 0.125
+    min_noise_std: float = 0.01
+    learn_inducing: bool = True
+    inducing_margin: float = 0.0
     depth_margin: float = 10.0
     jitter_retry: float = 1e-3
     device: str = "cpu"
@@ -79,10 +115,13 @@ class MapConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"MapConfig.{name} must be a positive integer, got {value!r}")
-        for name in ("learning_rate", "initial_lengthscale", "min_output_scale", "jitter_retry"):
+        for name in ("learning_rate", "natural_learning_rate", "initial_lengthscale", "max_lengthscale_fraction",
+                     "min_noise_std", "jitter_retry"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"MapConfig.{name} must be positive, got {value!r}")
+        if not (math.isfinite(self.inducing_margin) and self.inducing_margin >= 0):
+            raise ConfigError("MapConfig.inducing_margin must be non-negative")
         if not (math.isfinite(self.steps_per_second) and self.steps_per_second >= 0):
             raise ConfigError("MapConfig.steps_per_second must be non-negative")
         if self.dtype not in ("float32", "float64"):
@@ -91,6 +130,49 @@ class MapConfig:
             torch.device(self.device)
         except RuntimeError:
             raise ConfigError(f"unknown torch device {self.device!r}") from None
+
+
+@dataclass(frozen=True)
+class DepthPrior:
+    """What is known of the area's depths before the survey: the map's prior and its units.
+
+    Attributes:
+        centre: prior mean elevation of unseen seabed, m (the map's output offset).
+        spread: prior standard deviation of unseen seabed, m (the map's output unit).
+    """
+
+    centre: float
+    spread: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.centre) and math.isfinite(self.spread) and self.spread > 0):
+            raise ConfigError(f"depth prior needs a finite centre and a positive spread, got "
+                              f"{self.centre!r}, {self.spread!r}")
+
+    @classmethod
+    def from_elevations(cls, elevations: np.ndarray, min_spread: float = 0.05) -> DepthPrior:
+        """A prior from a chart's elevations: the mid-point and a quarter of the 1-99 % range.
+
+        Percentiles, not the extremes, so a spike in the chart does not set the scale; a quarter
+        of the range so that +-2 spreads span it.
+
+        Args:
+            elevations: any shape; NaN is ignored.
+            min_spread: floor of the spread, m (a flat chart).
+        """
+        z = np.asarray(elevations, dtype=np.float64)
+        z = z[np.isfinite(z)]
+        if z.size == 0:
+            raise ConfigError("depth prior: the chart has no finite elevation in the area")
+        low, high = np.percentile(z, [1.0, 99.0])
+        return cls(float(0.5 * (low + high)), max(float(high - low) / 4.0, min_spread))
+
+    @classmethod
+    def from_range(cls, low: float, high: float) -> DepthPrior:
+        """A prior from a plausible elevation range (m): its mid-point and a quarter of it."""
+        if not (math.isfinite(low) and math.isfinite(high) and high >= low):
+            raise ConfigError(f"depth prior needs a finite range, got ({low!r}, {high!r})")
+        return cls(0.5 * (low + high), max((high - low) / 4.0, 0.05))
 
 
 @contextlib.contextmanager
@@ -110,16 +192,31 @@ def prediction_settings() -> Iterator[None]:
         yield
 
 
+OUTPUTSCALE_BOUNDS = (1.0, 4.0)
+"""Bounds of the kernel's output scale, in squared chart spreads (see the module docstring)."""
+
+
 class _SVGP(gpytorch.models.ApproximateGP):
-    def __init__(self, inducing_points: torch.Tensor, lengthscale: float) -> None:
-        distribution = gpytorch.variational.CholeskyVariationalDistribution(
-            inducing_points.size(0))
+    """Zero mean (the chart's centre in standardised units), bounded Matérn-5/2 with scale."""
+
+    def __init__(self, inducing_points: torch.Tensor, lengthscale: float,
+                 lengthscale_bounds: tuple[float, float], learn_inducing: bool,
+                 natural: bool) -> None:
+        kind = (gpytorch.variational.NaturalVariationalDistribution if natural
+                else gpytorch.variational.CholeskyVariationalDistribution)
+        distribution = kind(inducing_points.size(0))
         strategy = gpytorch.variational.VariationalStrategy(
-            self, inducing_points, distribution, learn_inducing_locations=True)
+            self, inducing_points, distribution, learn_inducing_locations=learn_inducing)
         super().__init__(strategy)
-        self.mean_module = gpytorch.means.ConstantMean()
-        self.covar_module = gpytorch.kernels.ScaleKernel(gpytorch.kernels.MaternKernel(nu=2.5))
-        self.covar_module.base_kernel.lengthscale = lengthscale
+        self.mean_module = gpytorch.means.ZeroMean()
+        low, high = lengthscale_bounds
+        base = gpytorch.kernels.MaternKernel(
+            nu=2.5, lengthscale_constraint=gpytorch.constraints.Interval(low, high))
+        self.covar_module = gpytorch.kernels.ScaleKernel(
+            base, outputscale_constraint=gpytorch.constraints.Interval(*OUTPUTSCALE_BOUNDS))
+        base.lengthscale = min(max(lengthscale, low + 1e-3 * (high - low)),
+                               high - 1e-3 * (high - low))
+        self.covar_module.outputscale = 1.5
 
     def forward(self, x: torch.Tensor) -> gpytorch.distributions.MultivariateNormal:
         return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
@@ -129,10 +226,13 @@ class OnlineMap:
     """The SVGP-UI map of one survey, trained online from a growing set of beams.
 
     Args:
-        area: the survey area (defines the input normalisation and the inducing points' start).
+        area: the survey area (defines the input normalisation, the inducing points' box and
+            the lengthscale bounds).
         config: map settings.
         depth_range: (lowest, highest) plausible elevation, m; beams outside it by more than
             ``config.depth_margin`` are rejected.
+        prior: the depth prior that standardises the outputs; default
+            ``DepthPrior.from_range(*depth_range)``.
         seed: seeds the inducing-point layout, the minibatches and the input draws.
     """
 
@@ -142,6 +242,7 @@ class OnlineMap:
         config: MapConfig | None = None,
         depth_range: tuple[float, float] = (-math.inf, math.inf),
         seed: int = 0,
+        prior: DepthPrior | None = None,
     ) -> None:
         self.config = config or MapConfig()
         cfg = self.config
@@ -151,24 +252,42 @@ class OnlineMap:
         self.origin = np.array([x0, y0], dtype=np.float64)
         self.scale = float(max(x1 - x0, y1 - y0))
         self.depth_range = depth_range
+        self.prior = prior or DepthPrior.from_range(*depth_range)
         self._rng = np.random.default_rng(seed)
-
-        sobol = qmc.Sobol(d=2, scramble=True, seed=seed).random(2 ** math.ceil(math.log2(cfg.num_inducing)))[
-            : cfg.num_inducing]
+        margin = cfg.inducing_margin / self.scale
         extent = np.array([x1 - x0, y1 - y0]) / self.scale
-        inducing = torch.as_tensor(sobol * extent, dtype=self.dtype)
+        self._inducing_box = (torch.as_tensor(-margin, dtype=self.dtype),
+                              torch.as_tensor(extent + margin, dtype=self.dtype))
+        spacing = math.sqrt((x1 - x0) * (y1 - y0) / cfg.num_inducing)
+        longest = cfg.max_lengthscale_fraction * min(x1 - x0, y1 - y0)
+        self.lengthscale_bounds_m = (spacing, max(longest, 2.0 * spacing))
+
+        layout = _grid_layout(cfg.num_inducing, x1 - x0, y1 - y0)
+        inducing = torch.as_tensor(layout * extent, dtype=self.dtype)
+        low, high = (b / self.scale for b in self.lengthscale_bounds_m)
         # GPyTorch initialises the variational mean from torch's global generator: seed a fork.
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            self.model = _SVGP(inducing, cfg.initial_lengthscale / self.scale).to(
-                self.device, self.dtype)
-        self.likelihood = gpytorch.likelihoods.GaussianLikelihood().to(self.device, self.dtype)
-        self.likelihood.noise = 0.01
+            self.model = _SVGP(inducing, cfg.initial_lengthscale / self.scale, (low, high),
+                               cfg.learn_inducing, cfg.natural_gradient).to(self.device, self.dtype)
+        noise_low = (cfg.min_noise_std / self.prior.spread) ** 2
+        self.likelihood = gpytorch.likelihoods.GaussianLikelihood(
+            noise_constraint=gpytorch.constraints.Interval(min(noise_low, 0.5), 1.0)
+        ).to(self.device, self.dtype)
+        self.likelihood.noise = min(max(0.01, 2 * noise_low), 0.9)
         self.mll = gpytorch.mlls.VariationalELBO(self.likelihood, self.model, num_data=1)
+        variational = list(self.model.variational_strategy._variational_distribution.parameters())
+        known = {id(p) for p in variational}
+        if not cfg.natural_gradient:
+            variational, known = [], set()
+        self.natural = gpytorch.optim.NGD(variational, num_data=1, lr=cfg.natural_learning_rate) \
+            if variational else None
         self.optimizer = torch.optim.Adam(
-            [*self.model.parameters(), *self.likelihood.parameters()], lr=cfg.learning_rate)
-        self.output_mean: float | None = None
-        self.output_scale = 1.0
+            [p for p in [*self.model.parameters(), *self.likelihood.parameters()]
+             if id(p) not in known], lr=cfg.learning_rate)
+        self.output_mean = self.prior.centre
+        self.output_scale = self.prior.spread
+        self.first_beams_mean: float | None = None
 
         self._x = np.empty((0, 2), np.float32)  # normalised inputs
         self._z = np.empty(0, np.float32)  # standardised later; raw elevations here
@@ -203,9 +322,8 @@ class OnlineMap:
         n = int(ok.sum())
         if n == 0:
             return 0
-        if self.output_mean is None:
-            self.output_mean = float(z[ok].mean())
-            self.output_scale = max(float(z[ok].std()), self.config.min_output_scale)
+        if self.first_beams_mean is None:
+            self.first_beams_mean = float(z[ok].mean())
         xy = (np.stack([x[ok], y[ok]], 1) - self.origin) / self.scale
         self._append(xy.astype(np.float32), z[ok].astype(np.float32),
                      (omega[ok] / self.scale**2).astype(np.float32))
@@ -262,6 +380,9 @@ class OnlineMap:
         for _ in range(steps):
             x, z = self._minibatch()
             self.optimizer.zero_grad(set_to_none=True)
+            if self.natural is not None:
+                self.natural.zero_grad(set_to_none=True)
+                self.natural.num_data = self._size
             try:
                 loss = self._loss(x, z)
             except NotPSDError:
@@ -278,17 +399,51 @@ class OnlineMap:
                 self._restore()
                 continue
             loss.backward()
+            if self.natural is not None:
+                self.natural.step()
             self.optimizer.step()
+            self._project_inducing()
             self.steps += 1
             self.last_loss = float(loss.detach())
             if self.steps % 100 == 0:
                 self._good_state = self._state()
         return steps
 
+    def _project_inducing(self) -> None:
+        """Put every inducing point back inside the area's (grown) bounding box."""
+        if not self.config.learn_inducing:
+            return
+        points = self.model.variational_strategy.inducing_points
+        low, high = self._inducing_box
+        with torch.no_grad():
+            points.copy_(torch.maximum(torch.minimum(points, high.to(points)), low.to(points)))
+
+    # --- diagnostics --------------------------------------------------------------------
+    def inducing_points(self) -> np.ndarray:
+        """(m, 2) inducing points in the local frame, m."""
+        z = self.model.variational_strategy.inducing_points.detach().double().cpu().numpy()
+        return z * self.scale + self.origin
+
+    @property
+    def lengthscale_m(self) -> float:
+        """The Matérn lengthscale in metres."""
+        return float(self.model.covar_module.base_kernel.lengthscale.detach()) * self.scale
+
+    @property
+    def prior_std_m(self) -> float:
+        """Prior standard deviation of unseen seabed, m."""
+        return math.sqrt(float(self.model.covar_module.outputscale.detach())) * self.output_scale
+
+    @property
+    def noise_std_m(self) -> float:
+        """The likelihood's noise standard deviation, m."""
+        return math.sqrt(float(self.likelihood.noise.detach()[0])) * self.output_scale
+
     def _state(self) -> dict:
         return copy.deepcopy({"model": self.model.state_dict(),
                               "likelihood": self.likelihood.state_dict(),
                               "optimizer": self.optimizer.state_dict()})
+
 
     def _restore(self) -> None:
         self.events["restored_states"] += 1
@@ -305,7 +460,7 @@ class OnlineMap:
                 float64: where the map is confident the posterior covariance is a small
                 difference of large terms, which float32 turns indefinite.
 
-        Before any beam the output offset is unknown and predictions are NaN.
+        Before any beam it is the prior.
         """
         dtype = dtype or self.dtype
         strategy = self.model.variational_strategy
@@ -320,27 +475,37 @@ class OnlineMap:
             chol = torch.linalg.cholesky(k_uu + jitter * torch.eye(len(z), dtype=dtype,
                                                                    device=z.device))
             dist = strategy._variational_distribution
+            if isinstance(dist, gpytorch.variational.CholeskyVariationalDistribution):
+                mean_v = dist.variational_mean.detach()
+                chol_s = torch.tril(dist.chol_variational_covar.detach())
+            else:  # natural parameters: through the distribution they define
+                q = dist()
+                mean_v = q.mean.detach()
+                chol_s = torch.linalg.cholesky(q.covariance_matrix.detach().double()
+                                               + 1e-10 * torch.eye(len(z), dtype=torch.float64))
             return SparsePosterior(
                 inducing=z, chol_kuu=chol,
-                mean_v=dist.variational_mean.detach().to(dtype).clone(),
-                chol_s=torch.tril(dist.chol_variational_covar.detach()).to(dtype).clone(),
+                mean_v=mean_v.to(dtype).clone(),
+                chol_s=chol_s.to(dtype).clone(),
                 lengthscale=lengthscale, outputscale=outputscale,
-                constant=float(self.model.mean_module.constant),
+                constant=0.0,
                 noise=float(self.likelihood.noise[0]), origin=self.origin.copy(),
                 scale=self.scale,
-                output_mean=self.output_mean if self.output_mean is not None else math.nan,
-                output_scale=self.output_scale, batch=self.config.prediction_batch)
+                output_mean=self.output_mean, output_scale=self.output_scale,
+                batch=self.config.prediction_batch)
 
     def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and standard deviation of the elevation at local points, in batches.
 
         Memory is bounded by ``config.prediction_batch`` x inducing points, so a million points
-        fit. Before any beam the mean is NaN (the output offset is not known yet).
+        fit. Before any beam it is the prior: the chart's centre and spread.
 
         Args:
             x, y: local coordinates, m, any matching shape.
-            include_noise: add the likelihood's noise to the variance.
+            include_noise: add the likelihood's noise to the variance: the uncertainty of the
+                depth of a cell, including the structure the map cannot resolve (what map
+                products and calibration use; planners use the latent sigma).
 
         Returns:
             (mean, std) in metres, float64, the shape of ``x``.
@@ -357,12 +522,12 @@ class OnlineMap:
             dist = self.model(torch.as_tensor(pts, dtype=self.dtype, device=self.device))
             mean, var = dist.mean.double().cpu().numpy(), dist.variance.double().cpu().numpy()
         self.model.train()
-        return (mean * self.output_scale + (self.output_mean or 0.0),
+        return (mean * self.output_scale + self.output_mean,
                 np.sqrt(var) * self.output_scale)
 
     def snapshot(self) -> SparsePosterior | None:
         """A frozen float64 posterior for planners, or ``None`` before the first beam."""
-        return self.posterior(torch.float64) if self.output_mean is not None else None
+        return self.posterior(torch.float64) if self.first_beams_mean is not None else None
 
     # --- persistence --------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -370,6 +535,7 @@ class OnlineMap:
         return {"model": self.model.state_dict(), "likelihood": self.likelihood.state_dict(),
                 "origin": self.origin.tolist(), "scale": self.scale,
                 "output_mean": self.output_mean, "output_scale": self.output_scale,
+                "first_beams_mean": self.first_beams_mean,
                 "num_data": self._size, "steps": self.steps}
 
     def save(self, path: str | Path) -> None:
@@ -385,7 +551,22 @@ class OnlineMap:
         self.scale = float(state["scale"])
         self.output_mean = state["output_mean"]
         self.output_scale = float(state["output_scale"])
+        self.first_beams_mean = state.get("first_beams_mean")
         self.steps = int(state["steps"])
+
+
+def _grid_layout(count: int, width: float, height: float) -> np.ndarray:
+    """``count`` points on a regular grid over the unit box scaled to ``width x height``.
+
+    Returns (count, 2) points in [0, 1]^2 (cell centres of an nx x ny grid of the box's aspect;
+    the few surplus cells of the grid are dropped evenly).
+    """
+    nx = max(1, round(math.sqrt(count * width / height)))
+    ny = max(1, math.ceil(count / nx))
+    gx, gy = np.meshgrid((np.arange(nx) + 0.5) / nx, (np.arange(ny) + 0.5) / ny)
+    points = np.column_stack([gx.ravel(), gy.ravel()])
+    keep = np.round(np.linspace(0, len(points) - 1, count)).astype(int)
+    return points[keep]
 
 
 def _grow(array: np.ndarray, capacity: int, size: int) -> np.ndarray:

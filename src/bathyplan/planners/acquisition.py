@@ -1,9 +1,12 @@
 """Layer-1 acquisition with BoTorch on the frozen SVGP posterior.
 
 :class:`PosteriorModel` exposes a :class:`~bathyplan.map.posterior.SparsePosterior` as a BoTorch
-``Model`` (joint Gaussian posteriors, differentiable in the inputs), so BoTorch's
-``UpperConfidenceBound`` (myopic) and ``qUpperConfidenceBound`` (the paper's Eq. 5, batch of q)
-are optimised with ``optimize_acqf`` over a rectangular region in metres.
+``Model`` in the map's relative units (unseen seabed: mean 0, sigma 1; see
+:mod:`bathyplan.map.posterior`), so BoTorch's ``UpperConfidenceBound`` (myopic) and
+``qUpperConfidenceBound`` (the paper's Eq. 5, batch of q) rank unsurveyed seabed above surveyed
+seabed. They are optimised with ``optimize_acqf`` over a rectangular region in metres, with a
+disc around the vehicle excluded through BoTorch's ``PenalizedAcquisitionFunction``: a viewpoint
+on top of the vehicle would make the Dubins path a loop.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 from botorch.acquisition import UpperConfidenceBound, qUpperConfidenceBound
+from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.models.model import Model
 from botorch.optim import optimize_acqf
 from botorch.posteriors.gpytorch import GPyTorchPosterior
@@ -18,10 +22,11 @@ from botorch.sampling import SobolQMCNormalSampler
 from gpytorch.distributions import MultivariateNormal
 
 from bathyplan.map.posterior import SparsePosterior
+from bathyplan.planners.failsafe import PlanningFailure
 
 
 class PosteriorModel(Model):
-    """A single-output BoTorch model backed by a frozen sparse posterior (standardised units)."""
+    """A single-output BoTorch model backed by a frozen sparse posterior (relative units)."""
 
     def __init__(self, posterior: SparsePosterior, jitter: float = 1e-6) -> None:
         super().__init__()
@@ -38,26 +43,46 @@ class PosteriorModel(Model):
 
     def posterior(self, X: torch.Tensor, output_indices=None, observation_noise=False,
                   posterior_transform=None, **kwargs) -> GPyTorchPosterior:
-        mean, cov = self._posterior.joint(X)
+        mean, cov = self._posterior.joint_relative(X)
         eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
         return GPyTorchPosterior(MultivariateNormal(mean, cov + self._jitter * eye))
+
+
+class DiscPenalty(torch.nn.Module):
+    """Penalty of points inside a disc: sum over the batch of ``max(0, 1 - d / radius)``.
+
+    Maps (b, q, 2) candidates to (b,); zero outside the disc, 1 per point at its centre.
+    """
+
+    def __init__(self, centre: tuple[float, float], radius: float) -> None:
+        super().__init__()
+        self.register_buffer("centre", torch.tensor(centre, dtype=torch.float64))
+        self.radius = float(radius)
+
+    def forward(self, X: torch.Tensor) -> torch.Tensor:
+        distance = torch.linalg.vector_norm(X - self.centre.to(X), dim=-1)
+        return torch.clamp(1.0 - distance / self.radius, min=0.0).sum(-1)
 
 
 def optimise_ucb(
     posterior: SparsePosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
+    exclude: tuple[float, float, float] | None = None,
 ) -> tuple[np.ndarray, float]:
     """Maximise UCB (q = 1, analytic) or qUCB (q > 1, Monte Carlo) over a box.
 
     Args:
         bounds: [[x_min, y_min], [x_max, y_max]] in local metres.
         seed: seeds the raw-sample initialisation and the QMC sampler (no global state).
+        exclude: (x, y, radius) of a disc the candidates must avoid; candidates the optimiser
+            still leaves inside it are dropped.
 
     Returns:
-        (q, 2) candidates and the acquisition value.
+        (k, 2) candidates, k <= q (points inside the excluded disc dropped), and the
+        acquisition value.
 
     Raises:
-        RuntimeError: the optimisation did not produce finite candidates.
+        PlanningFailure: the optimisation did not produce finite candidates.
     """
     model = PosteriorModel(posterior)
     if q == 1:
@@ -65,11 +90,18 @@ def optimise_ucb(
     else:
         sampler = SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed)
         acquisition = qUpperConfidenceBound(model, beta=beta, sampler=sampler)
+    if exclude is not None:
+        # Worth more than any UCB gain: at the disc's centre a point loses 2 (1 + sqrt(beta)).
+        acquisition = PenalizedAcquisitionFunction(
+            acquisition, DiscPenalty(exclude[:2], exclude[2]), 2.0 * (1.0 + beta**0.5))
     box = torch.as_tensor(bounds, dtype=torch.float64)
     candidates, value = optimize_acqf(
         acquisition, bounds=box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
         options={"maxiter": maxiter, "seed": seed})
     result = candidates.detach().cpu().numpy().reshape(q, 2)
     if not np.isfinite(result).all() or not torch.isfinite(value).all():
-        raise RuntimeError("acquisition optimisation returned non-finite candidates")
+        raise PlanningFailure("acquisition optimisation returned non-finite candidates")
+    if exclude is not None:
+        result = result[np.hypot(result[:, 0] - exclude[0], result[:, 1] - exclude[1])
+                        >= exclude[2]]
     return result, float(value)

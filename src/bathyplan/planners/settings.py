@@ -12,31 +12,42 @@ class BOConfig:
     """Parameters of the BO planners (paper Table I, and the values it leaves open).
 
     Attributes:
-        beta: UCB weight in layer 1 and in the path value (paper: 100).
+        objective: path value integrand, ``ucb`` (the paper's) or ``variance`` (posterior
+            variance reduction); see :mod:`bathyplan.planners.value`.
+        beta: UCB weight in layer 1 and in the path value (paper: 100), relative units.
         q: candidates per qUCB batch, the tree's branching (paper: 3).
         exploration: UCT constant on normalised rewards (paper: 12).
         gamma: discount of the maximum backup (paper: 0.9).
         max_depth: deepest tree level (paper: 2).
-        horizon_radius: half-width of a node's search box, m.
+        horizon_radius: half-width of a non-root node's search box, m.
+        root_whole_area: the root's candidates come from the whole search region (not only its
+            horizon box), and the nearest cell of area-wide maximum sigma is always among them.
         border_margin: the search region is the survey area shrunk by this, m.
         path_margin: a path leaving the area by more than this is penalised, m.
-        min_viewpoint_distance: viewpoints closer than this to the start are pushed out, m.
+        exclusion_turning_radii: viewpoints closer than this many turning radii to a node's pose
+            are excluded from its search (a viewpoint there means a loop).
+        edge_headings: arrival headings tried per tree edge (the best one is the edge's value
+            and the child's pose).
         rollout_radius, rollout_samples: the rollout's disc radius (m) and sample count.
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
-        value_step, value_across: path-value sampling along (m) and across the swath.
+        value_step, value_across, value_cell: path-value sampling along (m) and across the
+            swath, and the side of the cells swept seabed is counted in (m).
         fantasy_step, fantasy_across: fantasised MBES sampling along (m) and across the swath.
         num_restarts, raw_samples, maxiter, mc_samples: ``optimize_acqf`` and qUCB settings.
     """
 
+    objective: str = "ucb"
     beta: float = 100.0
     q: int = 3
     exploration: float = 12.0
     gamma: float = 0.9
     max_depth: int = 2
     horizon_radius: float = 60.0
+    root_whole_area: bool = True
     border_margin: float = 10.0
     path_margin: float = 20.0
-    min_viewpoint_distance: float = 20.0
+    exclusion_turning_radii: float = 3.0
+    edge_headings: int = 8
     rollout_radius: float = 15.0
     rollout_samples: int = 64
     heading_initial: int = 6
@@ -44,6 +55,7 @@ class BOConfig:
     heading_beta: float = 4.0
     value_step: float = 2.0
     value_across: int = 12
+    value_cell: float = 2.0
     fantasy_step: float = 4.0
     fantasy_across: int = 8
     num_restarts: int = 2
@@ -53,11 +65,15 @@ class BOConfig:
 
     def __post_init__(self) -> None:
         for name in ("q", "max_depth", "heading_initial", "value_across", "fantasy_across",
-                     "num_restarts", "raw_samples", "maxiter", "mc_samples", "rollout_samples"):
+                     "num_restarts", "raw_samples", "maxiter", "mc_samples", "rollout_samples",
+                     "edge_headings"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < (0 if name == "max_depth" else 1):
                 raise ConfigError(f"BOConfig.{name} must be a positive integer, got {value!r}")
         for name in ("beta", "horizon_radius", "value_step", "fantasy_step", "rollout_radius",
-                     "min_viewpoint_distance"):
+                     "exclusion_turning_radii", "value_cell"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"BOConfig.{name} must be positive")
+        if self.objective not in ("ucb", "variance"):
+            raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "
+                              f"{self.objective!r}")

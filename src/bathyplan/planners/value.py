@@ -1,10 +1,21 @@
-"""Path value V(psi), the paper's Eq. 6: the swath-area integral of UCB along a path.
+"""Path value V(psi), the paper's Eq. 6: the swath-area integral of an objective along a path.
 
-For each path, poses are sampled every ``step`` metres; at each pose the swath's half-width is
-``altitude x tan(fan / 2)`` with the altitude from the map's predicted depth at nadir; ``across``
-points are drawn across the swath (stratified, with a random offset: a Monte Carlo estimate), and
-UCB = mu + sqrt(beta) sigma of the standardised map is averaged there. The integral is the sum
-over poses of mean UCB x swath width x pose spacing. All paths' points go through one prediction.
+The swath is what the MBES would see: at poses every ``step`` metres along the path, ``across``
+points spread evenly over the swath's width (half-width ``altitude x tan(fan / 2)``, the altitude
+from the map's depth at nadir). Those points are binned on a grid of ``cell`` metres, and each
+path's value is the sum over the *distinct* cells it sweeps of the objective times the cell's
+area: sweeping the same seabed twice (a loop, a U-turn over its own swath) adds length, never
+value, so V/length penalises wasted loops. The estimate is deterministic (no random offsets), so
+two headings or two candidates are compared on the same footing.
+
+Objectives (``[bo] objective``), both in the map's relative units (unseen seabed: sigma = 1; see
+:mod:`bathyplan.map.posterior`):
+
+- ``ucb`` (the paper's): anomaly + sqrt(beta) sigma. Unseen seabed scores about sqrt(beta),
+  surveyed seabed a few units at most.
+- ``variance``: the reduction of the posterior variance of the swept cells when the path's own
+  swath is observed, by the closed-form conditioning of the sparse posterior (each cell counted
+  once per path). 1 per unit area on unseen seabed, about 0 on surveyed seabed.
 """
 
 from __future__ import annotations
@@ -18,6 +29,8 @@ from bathyplan.map.posterior import SparsePosterior
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.sonar import starboard
 from bathyplan.world.vehicle import DubinsPath
+
+OBJECTIVES = ("ucb", "variance")
 
 
 @dataclass(frozen=True)
@@ -34,102 +47,60 @@ class SwathModel:
     half_swath_factor: float
     min_half_width: float = 1.0
 
+    def half_width(self, posterior: SparsePosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Half-swath width (m) at local points, from the map's depth there."""
+        nadir, _ = posterior.predict(x, y)
+        half = np.maximum((self.sonar_z - nadir) * self.half_swath_factor, self.min_half_width)
+        return np.where(np.isfinite(half), half, self.min_half_width)
+
+
+@dataclass(frozen=True)
+class ValueSettings:
+    """How a path is valued.
+
+    Attributes:
+        objective: ``ucb`` or ``variance``.
+        beta: UCB weight (relative units).
+        step: spacing of the sampled poses along each path, m.
+        across: points across the swath at each pose.
+        cell: side of the cells that swept seabed is counted in, m.
+        fantasy_step, fantasy_across: observation points of the ``variance`` objective.
+    """
+
+    objective: str = "ucb"
+    beta: float = 100.0
+    step: float = 2.0
+    across: int = 12
+    cell: float = 2.0
+    fantasy_step: float = 4.0
+    fantasy_across: int = 8
+
 
 @dataclass
 class PathValues:
     """Values of a set of paths.
 
     Attributes:
-        value: (n,) V(psi) in standardised-UCB x m^2.
+        value: (n,) V(psi): objective x m^2 over the distinct cells swept.
         length: (n,) path lengths, m.
         outside: (n,) share of each path's poses outside the allowed region.
+        swept: (n,) distinct seabed swept, m^2.
     """
 
     value: np.ndarray
     length: np.ndarray
     outside: np.ndarray
+    swept: np.ndarray
 
     @property
     def per_metre(self) -> np.ndarray:
         """V / length: information per metre (the paper's Eq. 1)."""
         return self.value / np.maximum(self.length, 1e-9)
 
-
-def path_values(
-    posterior: SparsePosterior,
-    paths: Sequence[DubinsPath],
-    swath: SwathModel,
-    beta: float,
-    rng: np.random.Generator,
-    step: float = 2.0,
-    across: int = 12,
-    allowed: SurveyArea | None = None,
-    margin: float = 0.0,
-) -> PathValues:
-    """Monte Carlo estimate of V for each path, vectorised over all paths.
-
-    Args:
-        posterior: the map to value the paths on.
-        paths: the candidate paths.
-        swath: sonar geometry.
-        beta: UCB exploration weight (standardised units).
-        rng: draws the across-track offsets.
-        step: spacing of the sampled poses along each path, m.
-        across: points across the swath at each pose.
-        allowed: region the path should stay in (the survey area), with ``margin`` m around it.
-    """
-    poses, owner, spacing = [], [], []
-    for k, path in enumerate(paths):
-        sampled = path.sample_every(step)
-        poses.append(sampled)
-        owner.append(np.full(len(sampled), k))
-        spacing.append(np.full(len(sampled), path.length / max(len(sampled) - 1, 1)))
-    pose = np.concatenate(poses)
-    who = np.concatenate(owner)
-    ds = np.concatenate(spacing)
-    n_pose = len(pose)
-
-    nadir, _ = posterior.predict(pose[:, 0], pose[:, 1])
-    half = np.maximum((swath.sonar_z - nadir) * swath.half_swath_factor, swath.min_half_width)
-    half = np.where(np.isfinite(half), half, swath.min_half_width)
-    u = (np.arange(across)[None, :] + rng.uniform(size=(n_pose, 1))) / across * 2.0 - 1.0
-    side = starboard(pose[:, 2])
-    offset = (u * half[:, None])[..., None] * side[:, None, :]
-    points = pose[:, None, :2] + offset  # (n_pose, across, 2)
-    mu, sigma = posterior.predict_standardised(points[..., 0], points[..., 1])
-    ucb = mu + np.sqrt(beta) * sigma
-    contribution = ucb.mean(axis=1) * 2.0 * half * ds
-    value = np.bincount(who, weights=contribution, minlength=len(paths))
-    length = np.array([p.length for p in paths])
-    if allowed is not None:
-        x0, y0, x1, y1 = allowed.bounds
-        out = ((pose[:, 0] < x0 - margin) | (pose[:, 0] > x1 + margin)
-               | (pose[:, 1] < y0 - margin) | (pose[:, 1] > y1 + margin))
-        outside = np.bincount(who, weights=out.astype(float), minlength=len(paths)) / np.maximum(
-            np.bincount(who, minlength=len(paths)), 1)
-    else:
-        outside = np.zeros(len(paths))
-    return PathValues(value, length, outside)
-
-
-def mean_sigma_around(
-    posterior: SparsePosterior, centres: np.ndarray, radius: float, samples: int,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Rollout value: E[sigma(X)] for X uniform in a disc around each centre (standardised).
-
-    Args:
-        centres: (n, 2) local points.
-
-    Returns:
-        (n,) mean posterior sigma.
-    """
-    r = radius * np.sqrt(rng.uniform(size=(len(centres), samples)))
-    a = rng.uniform(0, 2 * np.pi, size=(len(centres), samples))
-    x = centres[:, 0:1] + r * np.cos(a)
-    y = centres[:, 1:2] + r * np.sin(a)
-    _, sigma = posterior.predict_standardised(x, y)
-    return sigma.mean(axis=1)
+    @property
+    def mean_objective(self) -> np.ndarray:
+        """V / swept area: the mean objective over the swept seabed."""
+        return self.value / np.maximum(self.swept, 1e-9)
 
 
 def swath_points(
@@ -137,9 +108,108 @@ def swath_points(
 ) -> np.ndarray:
     """Points the sonar would see along a path (a regular grid over its swath). (n, 2)."""
     pose = path.sample_every(step)
-    nadir, _ = posterior.predict(pose[:, 0], pose[:, 1])
-    half = np.maximum((swath.sonar_z - nadir) * swath.half_swath_factor, swath.min_half_width)
-    half = np.where(np.isfinite(half), half, swath.min_half_width)
+    return _swath(posterior, pose, swath, across).reshape(-1, 2)
+
+
+def _swath(posterior: SparsePosterior, pose: np.ndarray, swath: SwathModel, across: int
+           ) -> np.ndarray:
+    half = swath.half_width(posterior, pose[:, 0], pose[:, 1])
     u = (np.arange(across) + 0.5) / across * 2.0 - 1.0
     offset = (u[None, :] * half[:, None])[..., None] * starboard(pose[:, 2])[:, None, :]
-    return (pose[:, None, :2] + offset).reshape(-1, 2)
+    return pose[:, None, :2] + offset  # (n_pose, across, 2)
+
+
+def path_values(
+    posterior: SparsePosterior,
+    paths: Sequence[DubinsPath],
+    swath: SwathModel,
+    settings: ValueSettings,
+    allowed: SurveyArea | None = None,
+    margin: float = 0.0,
+) -> PathValues:
+    """V for each path, vectorised over all paths (one prediction for all their cells).
+
+    Args:
+        posterior: the map to value the paths on.
+        paths: the candidate paths.
+        swath: sonar geometry.
+        settings: objective and sampling.
+        allowed: region the path should stay in (the survey area), with ``margin`` m around it.
+    """
+    poses, owner = [], []
+    for k, path in enumerate(paths):
+        sampled = path.sample_every(settings.step)
+        poses.append(sampled)
+        owner.append(np.full(len(sampled), k))
+    pose = np.concatenate(poses)
+    who = np.concatenate(owner)
+    points = _swath(posterior, pose, swath, settings.across)
+    cells = np.floor(points / settings.cell).astype(np.int64)
+    path_of_point = np.repeat(who, settings.across)
+    flat_cells = cells.reshape(-1, 2)
+    # Distinct (path, cell) pairs: each path counts each cell once.
+    keys = np.unique(np.column_stack([path_of_point, flat_cells]), axis=0)
+    unique_cells, cell_index = np.unique(keys[:, 1:], axis=0, return_inverse=True)
+    centres = (unique_cells + 0.5) * settings.cell
+    area = settings.cell**2
+    if settings.objective == "ucb":
+        anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
+        per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
+    elif settings.objective == "variance":
+        per_cell = _variance_reduction(posterior, paths, keys, centres, cell_index.ravel(),
+                                       swath, settings)
+    else:
+        raise ValueError(f"unknown objective {settings.objective!r}; expected one of {OBJECTIVES}")
+    n = len(paths)
+    value = np.bincount(keys[:, 0], weights=per_cell * area, minlength=n)
+    swept = np.bincount(keys[:, 0], minlength=n) * area
+    length = np.array([p.length for p in paths])
+    if allowed is not None:
+        x0, y0, x1, y1 = allowed.bounds
+        out = ((pose[:, 0] < x0 - margin) | (pose[:, 0] > x1 + margin)
+               | (pose[:, 1] < y0 - margin) | (pose[:, 1] > y1 + margin))
+        outside = np.bincount(who, weights=out.astype(float), minlength=n) / np.maximum(
+            np.bincount(who, minlength=n), 1)
+    else:
+        outside = np.zeros(n)
+    return PathValues(value, length, outside, swept.astype(float))
+
+
+def _variance_reduction(posterior: SparsePosterior, paths: Sequence[DubinsPath], keys: np.ndarray,
+                        centres: np.ndarray, cell_index: np.ndarray, swath: SwathModel,
+                        settings: ValueSettings) -> np.ndarray:
+    """Per (path, cell) pair: sigma_rel^2 before minus after observing the path's swath."""
+    _, before = posterior.predict_relative(centres[:, 0], centres[:, 1])
+    reduction = np.empty(len(keys))
+    for k, path in enumerate(paths):
+        mine = keys[:, 0] == k
+        if not mine.any():
+            continue
+        observed = swath_points(posterior, path, swath, settings.fantasy_step,
+                                settings.fantasy_across)
+        after = posterior.condition(observed[:, 0], observed[:, 1], np.zeros(len(observed)))
+        cells = centres[cell_index[mine]]
+        _, sigma_after = after.predict_relative(cells[:, 0], cells[:, 1])
+        reduction[mine] = np.clip(before[cell_index[mine]] ** 2 - sigma_after**2, 0.0, None)
+    return reduction
+
+
+def mean_sigma_around(
+    posterior: SparsePosterior, centres: np.ndarray, radius: float, samples: int,
+    rng: np.random.Generator, power: int = 1,
+) -> np.ndarray:
+    """Rollout value: E[sigma_rel(X)^power] for X uniform in a disc around each centre.
+
+    Args:
+        centres: (n, 2) local points.
+        power: 1 for the UCB objective (sigma), 2 for the variance objective.
+
+    Returns:
+        (n,) mean relative sigma (or variance).
+    """
+    r = radius * np.sqrt(rng.uniform(size=(len(centres), samples)))
+    a = rng.uniform(0, 2 * np.pi, size=(len(centres), samples))
+    x = centres[:, 0:1] + r * np.cos(a)
+    y = centres[:, 1:2] + r * np.sin(a)
+    _, sigma = posterior.predict_relative(x, y)
+    return (sigma**power).mean(axis=1)

@@ -10,8 +10,13 @@ import numpy as np
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError, DataError
-from bathyplan.map.svgp import OnlineMap
-from bathyplan.survey.mapping import GroundTruthEvaluator, read_metrics, write_metrics
+from bathyplan.survey.mapping import (
+    METRIC_FIELDS,
+    GroundTruthEvaluator,
+    read_metrics,
+    scenario_map,
+    write_metrics,
+)
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -34,10 +39,10 @@ def load_run_scenario(run_dir: Path) -> tuple[Scenario, RunConfig]:
 
 
 def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | None = None) -> Path:
-    """Recompute RMSE(d) and mean sigma from the checkpoints at another stride.
+    """Recompute RMSE(d) and the map diagnostics from the checkpoints at another stride.
 
-    Coverage and beam counts are copied from the run's ``metrics.csv`` (they do not depend on the
-    map). Returns the path of the CSV written.
+    Coverage, beam counts and the near/far sigmas are copied from the run's ``metrics.csv`` (they
+    depend on where the beams were, which checkpoints do not hold). Returns the path of the CSV written.
     """
     if stride < 1 or every < 1:
         raise ConfigError("--stride and --every must be positive")
@@ -48,14 +53,21 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
         raise DataError(f"{run_dir} has no map checkpoints")
     original = read_metrics(run_dir / "metrics.csv")
     evaluator = GroundTruthEvaluator(scenario, stride)
-    online_map = OnlineMap(scenario.area, config.map, scenario.bathymetry.elevation_range)
+    online_map = scenario_map(scenario, config.map)
     rows = []
     for distance, path in checkpoints[::every]:
         online_map.load(path)
-        rmse, sigma = evaluator(online_map)
+        scores = evaluator(online_map)
+        if distance == 0.0 and online_map.first_beams_mean is not None:
+            scores["rmse_m"] = evaluator.reference_rmse(online_map.first_beams_mean)
         k = int(np.argmin(np.abs(original["distance_m"] - distance)))
-        rows.append([distance, original["time_s"][k], original["beams"][k], rmse,
-                     original["coverage"][k], sigma, online_map.steps])
+        # The near/far sigmas need the beams' positions at that moment: copied, like coverage.
+        scores["sigma_near_m"] = original.get("sigma_near_m", np.full(k + 1, np.nan))[k]
+        scores["sigma_far_m"] = original.get("sigma_far_m", np.full(k + 1, np.nan))[k]
+        values = {"distance_m": distance, "time_s": original["time_s"][k],
+                  "beams": original["beams"][k], "coverage": original["coverage"][k],
+                  "train_steps": online_map.steps, **scores}
+        rows.append([values[f] for f in METRIC_FIELDS])
     out = out or run_dir / f"metrics_stride{stride}.csv"
     write_metrics(np.array(rows), out)
     return out

@@ -62,7 +62,8 @@ class SurveyResult:
     Attributes:
         trajectory: arrays keyed by :data:`TRAJECTORY_FIELDS`, at the trajectory rate.
         beams: all stored beams.
-        plans: each plan's record, in order, with the time and distance it was made at.
+        plans: each plan's record, in order, with the time and distance it was made at, and
+            what flying it achieved (``flown_m``, ``swept_m2_per_m``: new seabed per metre).
         paths: the planned paths, in order.
         distance, duration: distance travelled (m) and simulated time (s).
         coverage: final share of area cells swept by a swath.
@@ -172,10 +173,25 @@ def run_survey(
             record["late_s"] = round(elapsed * cfg.hardware_factor - time_available, 3)
         plans.append(record)
         paths.append(plan.path)
+        return plan.path
+
+    # Each plan's line is written once its path has been flown (or the survey ended), with
+    # the new seabed it swept, so the log is complete line by line even if the run dies.
+    area_m2 = scenario.area.size_m2
+    flown = {"index": 0, "distance": 0.0, "coverage": 0.0}
+
+    def close_plan(distance: float, fraction: float) -> None:
+        k = flown["index"]
+        if k >= len(plans):
+            return
+        length = distance - flown["distance"]
+        plans[k]["flown_m"] = round(length, 3)
+        plans[k]["swept_m2_per_m"] = round(
+            (fraction - flown["coverage"]) * area_m2 / length, 4) if length > 0 else 0.0
         if plan_log is not None:
             with plan_log.open("a") as fh:
-                fh.write(json.dumps(record) + "\n")
-        return plan.path
+                fh.write(json.dumps(plans[k]) + "\n")
+        flown.update(index=k + 1, distance=distance, coverage=fraction)
 
     current = request_plan(scenario.start, math.inf)  # before the survey: no time limit
     if current is None:
@@ -198,6 +214,7 @@ def run_survey(
             if remaining_on_path <= 1e-9:
                 if pending is None:
                     break
+                close_plan(pings_done * ds, coverage.fraction)
                 s_on_path -= current.length
                 current, pending = pending, None
                 continue
@@ -247,6 +264,9 @@ def run_survey(
                 break
     finally:
         bar.close()
+    close_plan(pings_done * ds, coverage.fraction)
+    while flown["index"] < len(plans):  # planned but never flown (the budget ran out)
+        close_plan(pings_done * ds, coverage.fraction)
 
     return SurveyResult(
         trajectory=log.arrays(), beams=store, plans=plans, paths=paths,

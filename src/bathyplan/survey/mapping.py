@@ -2,29 +2,96 @@
 
 :class:`SurveyMapper` observes the survey loop: after every chunk of pings it ingests the new beams,
 runs ``steps_per_second x chunk duration`` optimiser steps (the remainder carries over, so the
-rate holds on average), and at every ``metrics.interval`` metres records RMSE(d), coverage(d) and
-the mean posterior sigma (SPEC §5). RMSE(0) is the prior map's error: the constant map at the
-first beams' mean depth, before any training.
+rate holds on average), and at every ``metrics.interval`` metres records a :class:`MetricRow`.
+
+RMSE(0), the first row, is the paper's prior map: the constant map at the first beams' mean depth
+(SPEC §5), computed directly, so that thresholds relative to it mean what they meant in the paper.
+The map's own prior (the chart's centre, see :class:`~bathyplan.map.svgp.DepthPrior`) is usually
+better than that.
+
+Diagnostics of the map's uncertainty, at every checkpoint (docs/design.md, "Map"):
+
+- ``within_2sigma``: share of area cells with ``|mean - truth| <= 2 sigma``, sigma including the
+  likelihood's noise (the depth uncertainty of a cell, what the GeoTIFF's sigma band holds);
+  95 % for a calibrated Gaussian map;
+- ``sigma_near_m`` / ``sigma_far_m``: median latent sigma (what planners steer by) in cells within
+  ``NEAR_M`` of a beam and farther than ``FAR_M`` from every beam (NaN where there is no such cell);
+- ``inducing_inside``: share of inducing points inside the area's bounding box;
+- ``lengthscale_m``, ``prior_sigma_m``, ``noise_sigma_m``: the learned hyperparameters in metres.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from bathyplan.config import MetricsConfig
-from bathyplan.map.svgp import OnlineMap
+from bathyplan.map.svgp import DepthPrior, MapConfig, OnlineMap
 from bathyplan.survey.loop import ChunkEvent
 from bathyplan.world.scenarios import Scenario
 
+NEAR_M = 2.0
+FAR_M = 30.0
+
 METRIC_FIELDS = ("distance_m", "time_s", "beams", "rmse_m", "coverage", "mean_sigma_m",
-                 "train_steps")
+                 "train_steps", "within_2sigma", "sigma_near_m", "sigma_far_m",
+                 "inducing_inside", "lengthscale_m", "prior_sigma_m", "noise_sigma_m")
+_FORMATS = {"distance_m": "%.3f", "time_s": "%.3f", "beams": "%d", "train_steps": "%d"}
+
+
+def chart_prior(scenario: Scenario) -> DepthPrior:
+    """The depth prior a surveyor would take from a chart: the ground truth inside the area.
+
+    Only its robust range is used (the lawn-mower uses the same grid's shallowest depth).
+    """
+    bathy = scenario.bathymetry
+    mask = scenario.area.cell_mask(bathy) & ~bathy.nodata_mask
+    return DepthPrior.from_elevations(bathy.elevation[mask])
+
+
+def scenario_map(scenario: Scenario, config: MapConfig, seed: int = 0) -> OnlineMap:
+    """The online map of a survey of ``scenario``: its area, chart prior and plausible depths."""
+    return OnlineMap(scenario.area, config, scenario.bathymetry.elevation_range, seed=seed,
+                     prior=chart_prior(scenario))
+
+
+class BeamDistance:
+    """Distance from grid cells to the nearest beam, for the sigma-contrast diagnostics.
+
+    Beams are marked on a grid at the ground truth's resolution over the area's bounding box
+    grown by ``FAR_M``; the distance is an exact Euclidean distance transform of that grid.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        x0, y0, x1, y1 = scenario.area.bounds
+        self.cell = float(scenario.bathymetry.cell_size)
+        self.x0, self.y0 = x0 - FAR_M, y0 - FAR_M
+        self.shape = (int(np.ceil((y1 - y0 + 2 * FAR_M) / self.cell)),
+                      int(np.ceil((x1 - x0 + 2 * FAR_M) / self.cell)))
+        self.hit = np.zeros(self.shape, bool)
+
+    def add(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Mark the cells holding beams at local (x, y)."""
+        col = np.floor((np.asarray(x) - self.x0) / self.cell).astype(np.int64)
+        row = np.floor((np.asarray(y) - self.y0) / self.cell).astype(np.int64)
+        ok = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
+        self.hit[row[ok], col[ok]] = True
+
+    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance (m) from each local point to the nearest beam cell (inf before any beam)."""
+        if not self.hit.any():
+            return np.full(np.shape(x), np.inf)
+        distance = distance_transform_edt(~self.hit, sampling=self.cell)
+        col = np.clip(((np.asarray(x) - self.x0) / self.cell).astype(np.int64), 0, self.shape[1] - 1)
+        row = np.clip(((np.asarray(y) - self.y0) / self.cell).astype(np.int64), 0, self.shape[0] - 1)
+        return distance[row, col]
 
 
 class GroundTruthEvaluator:
-    """RMSE of a map's posterior mean against the ground-truth cells inside the area.
+    """Scores a map's posterior against the ground-truth cells inside the area.
 
     Args:
         scenario: ground truth and area.
@@ -40,11 +107,38 @@ class GroundTruthEvaluator:
         xs, ys = bathy.cell_centres()
         self.x, self.y = xs[cols], ys[rows]
         self.truth = bathy.elevation[rows, cols].astype(np.float64)
+        self.bounds = scenario.area.bounds
 
-    def __call__(self, online_map: OnlineMap) -> tuple[float, float]:
-        """(RMSE, mean posterior sigma) in metres."""
-        mean, std = online_map.predict(self.x, self.y)
-        return float(np.sqrt(np.mean((mean - self.truth) ** 2))), float(np.mean(std))
+    def reference_rmse(self, constant: float) -> float:
+        """RMSE of the constant map at ``constant`` m (the paper's prior map)."""
+        return float(np.sqrt(np.mean((constant - self.truth) ** 2)))
+
+    def __call__(self, online_map: OnlineMap, distance_to_beams: np.ndarray | None = None
+                 ) -> dict[str, float]:
+        """RMSE and the uncertainty diagnostics (see the module docstring).
+
+        Args:
+            distance_to_beams: per evaluation cell, the distance to the nearest beam (m); without
+                it the near/far sigmas are NaN.
+        """
+        posterior = online_map.posterior()
+        mean, std = posterior.predict(self.x, self.y)
+        total_std = np.sqrt(std**2 + posterior.noise * posterior.output_scale**2)
+        error = mean - self.truth
+        near = far = np.nan
+        if distance_to_beams is not None:
+            close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
+            near = float(np.median(std[close])) if close.any() else np.nan
+            far = float(np.median(std[distant])) if distant.any() else np.nan
+        z = online_map.inducing_points()
+        x0, y0, x1, y1 = self.bounds
+        inside = (z[:, 0] >= x0) & (z[:, 0] <= x1) & (z[:, 1] >= y0) & (z[:, 1] <= y1)
+        return {"rmse_m": float(np.sqrt(np.mean(error**2))), "mean_sigma_m": float(np.mean(std)),
+                "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
+                "sigma_near_m": near, "sigma_far_m": far,
+                "inducing_inside": float(np.mean(inside)),
+                "lengthscale_m": online_map.lengthscale_m,
+                "prior_sigma_m": online_map.prior_std_m, "noise_sigma_m": online_map.noise_std_m}
 
 
 @dataclass
@@ -56,6 +150,13 @@ class MetricRow:
     coverage: float
     mean_sigma_m: float
     train_steps: int
+    within_2sigma: float
+    sigma_near_m: float
+    sigma_far_m: float
+    inducing_inside: float
+    lengthscale_m: float
+    prior_sigma_m: float
+    noise_sigma_m: float
 
 
 class SurveyMapper:
@@ -78,6 +179,7 @@ class SurveyMapper:
         self.map = online_map
         self.metrics = metrics
         self.evaluate = GroundTruthEvaluator(scenario, metrics.stride)
+        self.beam_distance = BeamDistance(scenario)
         self.checkpoint_dir = checkpoint_dir
         if checkpoint_dir is not None:
             checkpoint_dir.mkdir(parents=True, exist_ok=True)
@@ -88,6 +190,7 @@ class SurveyMapper:
     def __call__(self, event: ChunkEvent) -> None:
         beams = event.beams
         self.map.add_beams(beams.x, beams.y, beams.z, beams.omega)
+        self.beam_distance.add(beams.x, beams.y)
         if not self.rows:
             self._record(0.0, 0.0, 0, 0.0)  # the prior map: RMSE(0)
             self._next_checkpoint = self.metrics.interval
@@ -106,23 +209,28 @@ class SurveyMapper:
             self._record(distance, time, self.map.num_data, coverage)
 
     def _record(self, distance: float, time: float, beams: int, coverage: float) -> None:
-        rmse, sigma = self.evaluate(self.map)
-        self.rows.append(MetricRow(distance, time, beams, rmse, coverage, sigma, self.map.steps))
+        scores = self.evaluate(self.map, self.beam_distance(self.evaluate.x, self.evaluate.y))
+        if not self.rows and self.map.first_beams_mean is not None:
+            scores["rmse_m"] = self.evaluate.reference_rmse(self.map.first_beams_mean)
+        self.rows.append(MetricRow(distance_m=distance, time_s=time, beams=beams,
+                                   coverage=coverage, train_steps=self.map.steps, **scores))
         if self.checkpoint_dir is not None and self.metrics.save_checkpoints:
             self.map.save(self.checkpoint_dir / f"map_{distance:08.1f}m.pt")
 
     def table(self) -> np.ndarray:
         """The metric rows as a (rows, len(METRIC_FIELDS)) array."""
-        return np.array([[getattr(r, f) for f in METRIC_FIELDS] for r in self.rows], dtype=float)
+        return np.array([[asdict(r)[f] for f in METRIC_FIELDS] for r in self.rows], dtype=float)
 
 
 def write_metrics(table: np.ndarray, path: Path) -> None:
     """Write ``metrics.csv``."""
     np.savetxt(path, table, delimiter=",", header=",".join(METRIC_FIELDS), comments="",
-               fmt=["%.3f", "%.3f", "%d", "%.6f", "%.6f", "%.6f", "%d"])
+               fmt=[_FORMATS.get(f, "%.6f") for f in METRIC_FIELDS])
 
 
 def read_metrics(path: Path) -> dict[str, np.ndarray]:
-    """Read ``metrics.csv`` into columns."""
+    """Read ``metrics.csv`` into columns (by the names in its header)."""
+    with path.open() as fh:
+        names = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return {name: data[:, k] for k, name in enumerate(METRIC_FIELDS)}
+    return {name: data[:, k] for k, name in enumerate(names)}

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,15 @@ def write_trajectories(result: SurveyResult, scenario: Scenario, out: Path) -> N
                    header=header, comments="", fmt=fmt)
 
 
+def _layer_outcomes(plans: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """Per planner layer, how many plans had each outcome (ok, partial, failed, timeout)."""
+    counts: dict[str, Counter] = {}
+    for plan in plans:
+        for layer, outcome in plan.get("layers", {}).items():
+            counts.setdefault(layer, Counter())[outcome] += 1
+    return {layer: dict(c) for layer, c in counts.items()}
+
+
 def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str, Any]:
     """The run's headline numbers."""
     return {
@@ -53,6 +63,8 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
         "beams": len(result.beams),
         "coverage": round(result.coverage, 5),
         "plans": len(result.plans),
+        "plan_outcomes": dict(Counter(p.get("outcome") for p in result.plans if "outcome" in p)),
+        "layer_outcomes": _layer_outcomes(result.plans),
         "area_ha": round(scenario.area.size_m2 / 10_000, 4),
         "wall_time_s": round(result.wall_time, 3),
         "realtime_factor": round(result.wall_time / result.duration, 5) if result.duration else None,
@@ -116,7 +128,7 @@ def predict_window(online_map, scenario: Scenario) -> tuple[np.ndarray, np.ndarr
     rows, cols = map_window(scenario)
     xs, ys = scenario.bathymetry.cell_centres()
     xx, yy = np.meshgrid(xs[cols], ys[rows])
-    mean, std = online_map.predict(xx, yy)
+    mean, std = online_map.predict(xx, yy, include_noise=True)
     outside = ~scenario.area.contains(xx, yy)
     mean[outside] = np.nan
     std[outside] = np.nan
@@ -145,7 +157,7 @@ def write_map_products(online_map, scenario: Scenario, out: Path) -> tuple[np.nd
         ds.write(mean[::-1].astype(np.float32), 1)
         ds.write(std[::-1].astype(np.float32), 2)
         ds.set_band_description(1, "posterior mean elevation (m, positive up)")
-        ds.set_band_description(2, "posterior standard deviation (m)")
+        ds.set_band_description(2, "posterior sigma of the depth, incl. unresolved structure (m)")
     np.savez_compressed(out / "map.npz", mean=mean.astype(np.float32), std=std.astype(np.float32),
                         x0=cols.start * c, y0=rows.start * c, cell_size=c,
                         origin_easting=bathy.georef.origin_easting,

@@ -7,11 +7,10 @@ from typing import Any
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.map.svgp import OnlineMap
 from bathyplan.planners.lawnmower import LawnmowerPlanner
 from bathyplan.planners.registry import MAP_PLANNERS, make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
+from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
 from bathyplan.survey.outputs import write_map_products, write_run
 from bathyplan.world.scenarios import Scenario
 
@@ -57,8 +56,7 @@ def run_to_folder(
     mapper = None
     observers = []
     if with_map:
-        online_map = OnlineMap(scenario.area, config.map, scenario.bathymetry.elevation_range,
-                               seed=config.survey.seed)
+        online_map = scenario_map(scenario, config.map, seed=config.survey.seed)
         mapper = SurveyMapper(scenario, online_map, config.metrics, out / "checkpoints")
         observers.append(mapper)
     expected = config.survey.budget
