@@ -9,6 +9,7 @@ import time
 import pytest
 
 from bathyplan.cli.main import main
+from bathyplan.experiments.report import FINISH_MARGIN
 
 TINY = """
 [sonar]
@@ -111,7 +112,7 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     lm = [metrics("lawnmower", k) for k in (0, 1)]
     my = [metrics("myopic", k) for k in (0, 1)]
     lm_final = np.mean([m[-1, 3] for m in lm])
-    threshold = lm_final + 0.02 * np.mean([m[0, 3] for m in lm])
+    threshold = lm_final + FINISH_MARGIN * np.mean([m[0, 3] for m in lm])
     assert float(rows["lawnmower"]["final_rmse_m"]) == pytest.approx(lm_final)
     gap = (np.mean([m[-1, 3] for m in my]) - lm_final) / np.mean([m[0, 3] for m in lm])
     assert float(rows["myopic"]["residual_gap"]) == pytest.approx(gap)
@@ -142,3 +143,14 @@ def test_ray_and_process_pool_give_identical_metrics(tmp_path):
     for run in finished:
         a = (runs["local"] / run / "metrics.csv").read_bytes()
         assert a == (runs["ray"] / run / "metrics.csv").read_bytes(), run
+
+
+def test_report_says_never_and_gives_the_lawnmower_no_saving(tmp_path):
+    out = tmp_path / "camp"
+    assert main(_campaign(tmp_path, out)) == 0
+    assert main(["report", str(out)]) == 0
+    table = [line for line in (out / "report.md").read_text().splitlines()
+             if line.startswith("| lawnmower") or line.startswith("| myopic")]
+    assert table and all("nan" not in line.lower() for line in table)
+    lawnmower = next(line for line in table if line.startswith("| lawnmower"))
+    assert lawnmower.split("|")[6].strip() == "—"

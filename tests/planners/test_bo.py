@@ -1,13 +1,19 @@
+import dataclasses
 import json
 import math
 
 import numpy as np
 import pytest
+from linear_operator.utils.errors import NotPSDError
 
 import bathyplan.planners.bo as bo
 from bathyplan.config import RunConfig, SonarConfig, SurveyConfig
 from bathyplan.map.svgp import MapConfig
+from bathyplan.planners.acquisition import optimise_ucb
+from bathyplan.planners.base import PlanningContext
+from bathyplan.planners.failsafe import PlanningFailure
 from bathyplan.planners.settings import BOConfig
+from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.vehicle import DubinsPath
@@ -42,7 +48,17 @@ def test_nonmyopic_survey_paths_stay_in_the_area_and_respect_the_turning_radius(
     plans = _plans(out)
     assert plans[0]["outcome"] == "initial"
     assert {p["outcome"] for p in plans[1:]} <= {"full tree", "partial tree"}
-    assert all(p["tree_nodes"] == 13 for p in plans[1:] if p["outcome"] == "full tree")
+    q = FAST_BO.q
+    # The root: q qUCB candidates plus the area-wide sigma maximum; each child expanded.
+    assert all(1 + q <= p["tree_nodes"] <= 1 + (q + 1) * (1 + q)
+               for p in plans[1:] if p["outcome"] == "full tree")
+    radius = FAST_BO.exclusion_turning_radii * 10.0
+    for p in plans[1:]:  # no viewpoint inside the excluded disc around the start
+        assert math.hypot(p["viewpoint"][0] - p["start"][0],
+                          p["viewpoint"][1] - p["start"][1]) >= radius - 1e-6
+        assert p["length_ratio"] >= 1.0 - 1e-6
+        assert p["layers"]["tree"] == "ok" and p["layers"]["heading"] == "ok"
+        assert "swept_m2_per_m" in p and "flown_m" in p
     x0, y0, x1, y1 = scenario.area.bounds
     margin = FAST_BO.path_margin
     previous_end = None
@@ -75,7 +91,7 @@ def test_an_injected_botorch_failure_falls_back_and_the_survey_completes(tmp_pat
 
     def batch_fails(posterior, bounds, beta, q, *args, **kwargs):
         if q > 1:
-            raise RuntimeError("injected BoTorch failure")
+            raise NotPSDError("injected BoTorch failure")
         return real(posterior, bounds, beta, q, *args, **kwargs)
 
     monkeypatch.setattr(bo, "optimise_ucb", batch_fails)
@@ -85,12 +101,25 @@ def test_an_injected_botorch_failure_falls_back_and_the_survey_completes(tmp_pat
     assert all("injected" in p["tree_error"] for p in plans)
 
     def all_fail(*args, **kwargs):
-        raise RuntimeError("injected BoTorch failure")
+        raise PlanningFailure("injected BoTorch failure")
 
     monkeypatch.setattr(bo, "optimise_ucb", all_fail)
     _, out = _run(tmp_path, "allfail")
     assert {p["outcome"] for p in _plans(out)[1:]} == {"random fallback"}
-    assert json.loads((out / "summary.json").read_text())["distance_m"] >= 300.0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["distance_m"] >= 300.0
+    assert summary["layer_outcomes"]["tree"] == {"failed": len(_plans(out)) - 1}
+    assert summary["layer_outcomes"]["myopic"] == {"failed": len(_plans(out)) - 1}
+
+
+@pytest.mark.parametrize("layer", ["optimise_ucb", "optimise_heading", "path_values"])
+def test_a_layer_that_raises_a_programming_error_stops_the_survey(tmp_path, monkeypatch, layer):
+    def broken(*args, **kwargs):
+        raise TypeError("a bug, not a numerical failure")
+
+    monkeypatch.setattr(bo, layer, broken)
+    with pytest.raises(TypeError, match="a bug"):
+        _run(tmp_path, f"broken-{layer}")
 
 
 @pytest.mark.parametrize("planner", ["nonmyopic", "myopic"])
@@ -105,13 +134,47 @@ def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner):
     assert len(decisions(runs[0])) >= 3
 
 
-def test_a_viewpoint_on_the_vehicle_is_pushed_out_to_a_real_segment():
+def _half_surveyed_posterior():
+    """A map of `synthetic` whose western half is densely surveyed (low sigma there)."""
     scenario = load_scenario("synthetic")
-    planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(-1.0, 1.0), 10.0, FAST_BO)
-    x0, y0, _, _ = scenario.area.bounds
-    start = bo.Pose(x0 + 10.0, y0 + 10.0, 0.0)  # the corner of the search region
-    for xy in ([start.x, start.y], [start.x + 3.0, start.y]):
-        moved = planner.reachable(start, np.array(xy))
-        assert np.hypot(moved[0] - start.x, moved[1] - start.y) >= 20.0 - 1e-9
-        path = planner._edge(start, *moved)
-        assert path.length >= 20.0
+    x0, y0, x1, y1 = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(x0, 0.5 * (x0 + x1), 20_000)
+    y = rng.uniform(y0, y1, 20_000)
+    z = scenario.bathymetry.sample(x, y)
+    online.add_beams(x, y, z, np.full((len(x), 3), [0.01, 0.0, 0.01]))
+    online.train(300)
+    return scenario, online.snapshot()
+
+
+@pytest.mark.parametrize("objective", ["ucb", "variance"])
+@pytest.mark.parametrize("planner_type", [bo.MyopicPlanner, bo.NonMyopicPlanner])
+def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective):
+    scenario, posterior = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    mid = 0.5 * (x0 + x1)
+    _, sigma = posterior.predict_relative(np.array([x0 + 30, x1 - 30]), np.array([y0 + 100] * 2))
+    assert sigma[0] < 0.3 < 0.9 < sigma[1]  # the set-up: surveyed west, unseen east
+    config = dataclasses.replace(FAST_BO, objective=objective)
+    planner = planner_type(scenario.area, bo.SwathModel(-1.0, 1.0), 10.0, config, seed=0)
+    start = bo.Pose(mid - 40.0, y0 + 100.0, math.pi / 2)  # in the surveyed half, heading north
+    context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,
+                              remaining_budget=math.inf, map=posterior)
+    plan = planner.plan(context)
+    assert plan.record["viewpoint"][0] > mid
+    assert plan.record["layers"].get("tree", "ok") == "ok"
+
+
+def test_candidates_inside_the_excluded_disc_are_never_proposed():
+    scenario, posterior = _half_surveyed_posterior()
+    _, y0, x1, _ = scenario.area.bounds
+    # The vehicle in the unseen half: UCB is high right around it.
+    centre = (x1 - 60.0, y0 + 100.0, 40.0)
+    bounds = np.array([[centre[0] - 50, centre[1] - 50], [centre[0] + 50, centre[1] + 50]])
+    for seed in range(3):
+        candidates, _ = optimise_ucb(posterior, bounds, 100.0, 3, seed, 1, 16, 10, 32,
+                                     exclude=centre)
+        assert len(candidates) >= 1
+        assert (np.hypot(candidates[:, 0] - centre[0], candidates[:, 1] - centre[1])
+                >= centre[2]).all()

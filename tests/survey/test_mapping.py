@@ -9,7 +9,7 @@ from bathyplan.config import MetricsConfig
 from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import SurveyMapper, read_metrics
+from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map
 from bathyplan.survey.outputs import write_map_products
 from bathyplan.world.scenarios import load_scenario
 
@@ -18,7 +18,7 @@ SMALL_MAP = MapConfig(num_inducing=64, minibatch=256, steps_per_second=1.0, lear
 
 def _mapped_survey(config, name="synthetic", **metric_changes):
     scenario = load_scenario(name)
-    online = OnlineMap(scenario.area, SMALL_MAP, scenario.bathymetry.elevation_range, seed=0)
+    online = scenario_map(scenario, SMALL_MAP, seed=0)
     metrics = MetricsConfig(interval=200.0, stride=4, save_checkpoints=False, **metric_changes)
     mapper = SurveyMapper(scenario, online, metrics)
     result = run_survey(scenario, make_planner("lawnmower", scenario, config), config,
@@ -77,3 +77,38 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path):
     coarse = read_metrics(out / "metrics_stride8.csv")
     assert len(coarse["rmse_m"]) == 4
     np.testing.assert_allclose(coarse["rmse_m"], metrics["rmse_m"], rtol=0.2)
+
+
+def test_sigma_tells_surveyed_from_unsurveyed_seabed_after_a_third_of_the_lines(fast_config):
+    scenario = load_scenario("synthetic")
+    length = make_planner("lawnmower", scenario, fast_config).pattern_length(scenario.start)
+    config = fast_config.replace("survey", budget=length / 3)
+    online = scenario_map(scenario, MapConfig(num_inducing=100, minibatch=512,
+                                              steps_per_second=2.0), seed=0)
+    metrics = MetricsConfig(interval=100.0, stride=4, save_checkpoints=False)
+    mapper = SurveyMapper(scenario, online, metrics)
+    result = run_survey(scenario, make_planner("lawnmower", scenario, config), config,
+                        observers=[mapper], stop_every=metrics.interval,
+                        map_snapshot=online.snapshot)
+    mapper.finish(result.distance, result.duration, result.coverage)
+    last = mapper.rows[-1]
+    assert last.inducing_inside >= 0.95
+    assert last.sigma_far_m >= 5.0 * last.sigma_near_m, (last.sigma_far_m, last.sigma_near_m)
+    assert last.sigma_far_m >= 0.5 * online.prior_std_m
+    assert 5.0 <= last.lengthscale_m <= 200.0
+
+
+def test_seabed_never_seen_keeps_the_prior_sigma():
+    scenario = load_scenario("synthetic")
+    x0, y0, x1, y1 = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(x0, x0 + 50, 5000), rng.uniform(y0, y0 + 50, 5000)  # the SW corner only
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.zeros((5000, 3)))
+    online.train(300)
+    _, sigma = online.predict(np.array([x0 + 25, x1 - 20]), np.array([y0 + 25, y1 - 20]))
+    assert sigma[1] >= 0.9 * online.prior_std_m
+    assert sigma[0] <= 0.2 * sigma[1]
+    assert online.prior_std_m >= online.prior.spread  # never narrower than the chart
+    inside = online.inducing_points()
+    assert ((inside >= [x0, y0]) & (inside <= [x1, y1])).all()

@@ -55,6 +55,23 @@ def distance_to_finish(metrics: dict[str, np.ndarray], threshold: float) -> floa
     return float(metrics["distance_m"][hit[0]]) if hit.size else float("nan")
 
 
+FINISH_MARGIN = 0.01
+"""Distance to finish: RMSE within the lawn-mower's final level + this share of RMSE(0)."""
+
+
+def _number(value: float, digits: int) -> str:
+    return f"{value:.{digits}f}" if np.isfinite(value) else "—"
+
+
+def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
+    """Median path length over straight-line distance and new seabed swept per metre."""
+    ratios = [p["length_ratio"] for r in group for p in r["plans"] if "length_ratio" in p]
+    swept = [p["swept_m2_per_m"] for r in group for p in r["plans"]
+             if p.get("flown_m", 0) > 0 and "swept_m2_per_m" in p]
+    return {"median_length_ratio": float(np.median(ratios)) if ratios else float("nan"),
+            "median_swept_m2_per_m": float(np.median(swept)) if swept else float("nan")}
+
+
 def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
     """One row per (scenario, planner), means over seeds."""
     rows = []
@@ -66,10 +83,10 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
             lm_rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
-            threshold = lm_final + 0.02 * lm_rmse0
+            threshold = lm_final + FINISH_MARGIN * lm_rmse0
             finishes = [distance_to_finish(r["metrics"], threshold) for r in group]
             finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
-            saving = 1.0 - finish / lm_length
+            saving = 1.0 - finish / lm_length if planner != "lawnmower" else float("nan")
             gap = (np.mean([r["metrics"]["rmse_m"][-1] for r in group]) - lm_final) / lm_rmse0
         outcomes = Counter(p.get("outcome", "lawnmower") for r in group for p in r["plans"])
         total = sum(outcomes.values())
@@ -81,6 +98,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             "finished_runs": sum(np.isfinite(distance_to_finish(r["metrics"], threshold))
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
+            **_plan_diagnostics(group),
             **{f"plans_{k.replace(' ', '_')}": v / total for k, v in sorted(outcomes.items())},
         })
     return rows
@@ -196,23 +214,32 @@ def write_report(root: Path) -> Path:
             if figure4(root, scenario, other, lapse):
                 lines += [f"![Figure 4]({lapse.name})", ""]
         lines += [
-                  "| planner | seeds | final RMSE (m) | distance to finish (m) | saving | "
-                  "residual gap (% RMSE(0)) | final coverage | plans per outcome |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "| planner | seeds | final RMSE (m) | runs reaching the lawn-mower level | "
+                  "distance to finish (m) | saving | residual gap (% RMSE(0)) | final coverage | "
+                  "path / straight line | new seabed (m²/m) | plans per outcome |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
             shares = ", ".join(f"{k[6:].replace('_', ' ')} {100 * v:.0f} %"
                                for k, v in row.items() if k.startswith("plans_"))
+            finish = (f"{row['distance_to_finish_m']:.0f}"
+                      if np.isfinite(row["distance_to_finish_m"]) else "never")
+            saving = (f"{100 * row['saving']:.1f} %" if np.isfinite(row["saving"])
+                      else ("—" if row["planner"] == "lawnmower" else "never"))
             lines.append(
                 f"| {row['planner']} | {row['seeds']} | {row['final_rmse_m']:.3f} | "
-                f"{row['distance_to_finish_m']:.0f} | {100 * row['saving']:.1f} % | "
+                f"{row['finished_runs']} of {row['seeds']} | {finish} | {saving} | "
                 f"{100 * row['residual_gap']:.2f} | {100 * row['final_coverage']:.1f} % | "
+                f"{_number(row['median_length_ratio'], 2)} | "
+                f"{_number(row['median_swept_m2_per_m'], 1)} | "
                 f"{shares} |")
         lines.append("")
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
               "| planner | component | time |", "| --- | --- | --- |"]
     lines += [f"| {p} | {c} | {t} |" for p, c, t in timing_table(runs)]
-    lines += ["", "Distance to finish: the first d with RMSE(d) <= RMSE_LM(final) + 0.02 RMSE(0) "
-              "(mean over the runs that reach it; NaN if none); saving = 1 - d_finish / d_LM.", ""]
+    lines += ["", f"Distance to finish: the first d with RMSE(d) <= RMSE_LM(final) + "
+              f"{FINISH_MARGIN:g} RMSE(0) (mean over the runs that reach it; 'never' if none); "
+              "saving = 1 - d_finish / d_LM. Path / straight line and new seabed per metre are "
+              "medians over plans.", ""]
     report = root / "report.md"
     report.write_text("\n".join(lines))
     return report

@@ -21,9 +21,9 @@ Hyperparameters are bounded in metres, from the area and the map's size, never p
 the lengthscale lies between the inducing points' mean spacing ``sqrt(area / m)`` (shorter
 features cannot be represented, so the model must not claim them) and
 ``max_lengthscale_fraction`` of the area's shorter side, or twice the spacing if that is more
-(longer ones let one survey line make the seabed far beside it look known); the output scale between 1 and 4 chart spreads squared (the prior never
-claims to know unseen seabed better than the chart does); the noise between ``min_noise_std``
-metres and one chart spread.
+(longer ones let one survey line make the seabed far beside it look known); the output scale
+between 1 and 4 chart spreads squared (the prior never claims to know unseen seabed better than
+the chart does); the noise between ``min_noise_std`` metres and one chart spread.
 
 Inducing points are learned and projected back into the area's bounding box (grown by
 ``inducing_margin`` m) after every optimiser step: unconstrained, most of them left the area,
@@ -115,8 +115,8 @@ class MapConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"MapConfig.{name} must be a positive integer, got {value!r}")
-        for name in ("learning_rate", "natural_learning_rate", "initial_lengthscale", "max_lengthscale_fraction",
-                     "min_noise_std", "jitter_retry"):
+        for name in ("learning_rate", "natural_learning_rate", "initial_lengthscale",
+                     "max_lengthscale_fraction", "min_noise_std", "jitter_retry"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"MapConfig.{name} must be positive, got {value!r}")
