@@ -132,7 +132,9 @@ class GroundTruthEvaluator:
             far = float(np.median(std[distant])) if distant.any() else np.nan
         z = online_map.inducing_points()
         x0, y0, x1, y1 = self.bounds
-        inside = (z[:, 0] >= x0) & (z[:, 0] <= x1) & (z[:, 1] >= y0) & (z[:, 1] <= y1)
+        tol = 1e-4 * max(x1 - x0, y1 - y0)  # float32 rounding of points projected onto the edge
+        inside = ((z[:, 0] >= x0 - tol) & (z[:, 0] <= x1 + tol)
+                  & (z[:, 1] >= y0 - tol) & (z[:, 1] <= y1 + tol))
         return {"rmse_m": float(np.sqrt(np.mean(error**2))), "mean_sigma_m": float(np.mean(std)),
                 "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
                 "sigma_near_m": near, "sigma_far_m": far,
