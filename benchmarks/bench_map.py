@@ -2,31 +2,75 @@
 
 (a) milliseconds per training step, with uncertain inputs and, as baseline, deterministic inputs;
 (b) prediction time for 10^6 points: ours against GPyTorch's own posterior (baseline), same map;
-(c) wall time of the whole lawn-mower survey on sh2007-5ha with the online map at the default
-    training rate, divided by its simulated duration (target <= 0.2);
+(c) the whole lawn-mower surveys of sh2007-5ha and sh2007-10ha with the online map, this checkout
+    against a baseline commit (``--baseline-ref``, default the map before the depth prior, run
+    from a git worktree in the same benchmark): final RMSE, inducing points inside the area,
+    sigma contrast (median sigma > 30 m from every beam over median sigma within 2 m, at a third
+    of the survey), the least share of cells within 2 sigma over the checkpoints, and wall time
+    over simulated time (target <= 0.05);
 (d) final RMSE with and without uncertain inputs trained on the same beams, at the default drift
     and at 5x the default drift.
 
-    python benchmarks/bench_map.py [--quick]
+    python benchmarks/bench_map.py [--quick] [--baseline-ref REF] [--scenarios A,B]
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from bathyplan.config import RunConfig
-from bathyplan.map.svgp import MapConfig, OnlineMap
+from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import GroundTruthEvaluator
-from bathyplan.survey.runner import run_to_folder
+from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map
 from bathyplan.world.scenarios import load_scenario
+
+BASELINE_REF = "f28a40a"  # the map standardised by its first beams, inducing points unbounded
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _survey(src: Path, scenario: str, out: Path) -> float:
+    """Run ``bathyplan survey`` from the package in ``src``; returns the wall time in s."""
+    env = {**os.environ, "PYTHONPATH": str(src), "OMP_NUM_THREADS": "1"}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "bathyplan.cli.main", "survey", "--scenario", scenario,
+                    "--planner", "lawnmower", "--seed", "0", "--out", str(out)],
+                   env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def _survey_row(label: str, scenario: str, out: Path) -> str:
+    summary = json.loads((out / "summary.json").read_text())
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    world = load_scenario(scenario)
+    state = torch.load(out / "map_final.pt", weights_only=True)
+    z = state["model"]["variational_strategy.inducing_points"].double().numpy()
+    z = z * state["scale"] + np.asarray(state["origin"])
+    x0, y0, x1, y1 = world.area.bounds
+    tol = 1e-4 * max(x1 - x0, y1 - y0)
+    inside = np.mean((z[:, 0] >= x0 - tol) & (z[:, 0] <= x1 + tol)
+                     & (z[:, 1] >= y0 - tol) & (z[:, 1] <= y1 + tol))
+    contrast = within = "not recorded"
+    if "within_2sigma" in rows[0]:
+        third = min(rows, key=lambda r: abs(float(r["distance_m"]) - summary["distance_m"] / 3))
+        contrast = f"{float(third['sigma_far_m']) / float(third['sigma_near_m']):.1f}x"
+        within = f"{100 * min(float(r['within_2sigma']) for r in rows):.1f} %"
+    return (f"    {label:<9} {scenario:<12} RMSE {float(rows[0]['rmse_m']):.3f} -> "
+            f"{float(rows[-1]['rmse_m']):.3f} m | inducing inside {100 * inside:5.1f} % | "
+            f"sigma contrast {contrast} | least within 2 sigma {within} | wall/sim "
+            f"{summary['wall_time_s'] / summary['duration_s']:.3f}")
 
 
 def _collect(scenario, config):
@@ -35,7 +79,7 @@ def _collect(scenario, config):
 
 
 def _trained(scenario, beams, config, steps):
-    online = OnlineMap(scenario.area, config, scenario.bathymetry.elevation_range, seed=0)
+    online = scenario_map(scenario, config, seed=0)
     omega = np.stack([beams["omega_xx"], beams["omega_xy"], beams["omega_yy"]], 1)
     online.add_beams(beams["x"], beams["y"], beams["z"], omega)
     online.train(steps)
@@ -46,6 +90,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps, skip (c)")
     parser.add_argument("--offline-steps", type=int, default=3000)
+    parser.add_argument("--baseline-ref", default=BASELINE_REF,
+                        help="git commit whose map is the baseline of (c)")
+    parser.add_argument("--scenarios", default="sh2007-5ha,sh2007-10ha", help="for (c)")
     args = parser.parse_args()
     scenario = load_scenario("sh2007-5ha")
     base = RunConfig()
@@ -80,13 +127,21 @@ def main() -> None:
           f"ratio {reference / ours:4.1f}x")
 
     if not args.quick:
-        print("(c) whole lawn-mower survey of sh2007-5ha with the online map")
+        print(f"(c) whole lawn-mower surveys, this checkout against {args.baseline_ref} "
+              f"(one torch thread each)")
         with tempfile.TemporaryDirectory() as tmp:
-            info = run_to_folder(scenario, "lawnmower", base, Path(tmp) / "run", figures=False)
-        print(f"    wall {info['wall_time_s']:.0f} s / simulated {info['duration_s']:.0f} s = "
-              f"{info['realtime_factor']:.3f} (target <= 0.2) at "
-              f"{base.map.steps_per_second:g} steps/s; RMSE {info['rmse0_m']:.3f} -> "
-              f"{info['rmse_final_m']:.3f} m, coverage {100 * info['coverage']:.2f} %")
+            worktree = Path(tmp) / "baseline"
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(worktree),
+                            args.baseline_ref], check=True, capture_output=True)
+            try:
+                for name in args.scenarios.split(","):
+                    for label, src in (("baseline", worktree / "src"), ("now", ROOT / "src")):
+                        out = Path(tmp) / f"{label}-{name}"
+                        _survey(src, name, out)
+                        print(_survey_row(label, name, out), flush=True)
+            finally:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                                str(worktree)], check=False, capture_output=True)
 
     print(f"(d) final RMSE on the same beams, {args.offline_steps} steps each")
     evaluator = GroundTruthEvaluator(scenario, stride=2)
@@ -97,7 +152,7 @@ def main() -> None:
         rmse = {}
         for ui in (True, False):
             online = _trained(scenario, beams, MapConfig(uncertain_inputs=ui), args.offline_steps)
-            rmse[ui] = evaluator(online)[0]
+            rmse[ui] = evaluator(online)["rmse_m"]
         print(f"    drift x{factor:g}: uncertain inputs {rmse[True]:.4f} m, deterministic "
               f"{rmse[False]:.4f} m (ratio {rmse[True] / rmse[False]:.3f})")
 

@@ -23,12 +23,13 @@ def _prior_map():
     online.output_mean, online.output_scale = -15.0, 1.0
     model = online.model
     model.covar_module.base_kernel.lengthscale = 0.3
-    model.covar_module.outputscale = 1.0
+    model.covar_module.outputscale = 1.5
     online.likelihood.noise = 0.01
     dist = model.variational_strategy._variational_distribution
     with torch.no_grad():  # q(v) = the prior N(0, I)
         dist.variational_mean.zero_()
         dist.chol_variational_covar.copy_(torch.eye(16, dtype=torch.float64))
+    online.reset_average()
     return online
 
 

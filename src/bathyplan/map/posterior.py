@@ -51,6 +51,27 @@ def matern52(x: torch.Tensor, z: torch.Tensor, lengthscale: float, outputscale: 
     return outputscale * (1.0 + r + r * r / 3.0) * torch.exp(-r)
 
 
+def robust_cholesky(matrix: torch.Tensor) -> torch.Tensor:
+    """Lower Cholesky factor of a symmetric PSD matrix, with jitter escalating from 0 to 1e-6 of
+    its mean diagonal.
+
+    Where the map is confident, the variational covariance has eigenvalues near rounding level,
+    and its inverse (or the inverse of an update) is singular to float64 arithmetic; a fixed
+    jitter either spoils sound matrices or is too small for these.
+
+    Raises:
+        torch.linalg.LinAlgError: still not positive definite at the largest jitter.
+    """
+    symmetric = 0.5 * (matrix + matrix.mT)
+    eye = torch.eye(symmetric.shape[-1], dtype=symmetric.dtype, device=symmetric.device)
+    scale = float(torch.diagonal(symmetric).abs().mean()) or 1.0
+    for jitter in (0.0, 1e-12, 1e-10, 1e-8, 1e-6):
+        factor, info = torch.linalg.cholesky_ex(symmetric + jitter * scale * eye)
+        if int(info) == 0:
+            return factor
+    return torch.linalg.cholesky(symmetric + 1e-6 * scale * eye)
+
+
 @dataclass
 class SparsePosterior:
     """A frozen whitened SVGP posterior (normalised inputs, standardised outputs inside).
@@ -183,11 +204,9 @@ class SparsePosterior:
         precision = s_inv + b.mT @ b / noise
         resid = torch.as_tensor(np.ravel(values), dtype=dt) - self.constant
         rhs = s_inv @ self.mean_v.to(dt) + b.mT @ resid / noise
-        p_chol = torch.linalg.cholesky(precision)
+        p_chol = robust_cholesky(precision)
         mean_v = torch.cholesky_solve(rhs[:, None], p_chol)[:, 0]
-        eye = torch.eye(len(rhs), dtype=dt)
         # chol of P^-1: P = R R^T  =>  P^-1 = R^-T R^-1; take the lower factor of that.
-        cov_v = torch.cholesky_inverse(p_chol)
-        chol_s = torch.linalg.cholesky(cov_v + 1e-12 * eye)
+        chol_s = robust_cholesky(torch.cholesky_inverse(p_chol))
         return replace(self, mean_v=mean_v.to(self.dtype), chol_s=chol_s.to(self.dtype),
                        _alpha=None, _a=None)

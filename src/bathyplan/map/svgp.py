@@ -20,7 +20,7 @@ elsewhere and the UCB's mean term was dominated by the corner's offset (docs/des
 Hyperparameters are bounded in metres, from the area and the map's size, never per scenario:
 the lengthscale lies between the inducing points' mean spacing ``sqrt(area / m)`` (shorter
 features cannot be represented, so the model must not claim them) and
-``max_lengthscale_fraction`` of the area's shorter side, or twice the spacing if that is more
+``max_lengthscale_fraction`` of the area's shorter side, or 1.25 spacings if that is more
 (longer ones let one survey line make the seabed far beside it look known); the output scale
 between 1 and 4 chart spreads squared (the prior never claims to know unseen seabed better than
 the chart does); the noise between ``min_noise_std`` metres and one chart spread.
@@ -36,6 +36,12 @@ inputs; switch off with ``uncertain_inputs = False``), with Adam. ``natural_grad
 variational distribution to GPyTorch's natural-gradient steps (``NGD``); measured on the synthetic
 lawn-mower it ends with a better map but drifts metres off over unsurveyed seabed mid-survey, so
 it is off by default (docs/design.md, "Map").
+
+Averaging: predictions, planner snapshots and saved states use an exponential moving average of
+the parameters over the last ``1 / (1 - average_decay)`` steps (Polyak-Ruppert averaging), not the
+last iterate: at a constant step size the iterate keeps bouncing around the optimum, and the map's
+RMSE with it (+-0.03 m between checkpoints on sh2007-5ha), while the average is a lower-variance
+estimate of the same optimum. Training continues from the iterate.
 
 Robustness: a Cholesky failure is retried once with a larger jitter; a failure that persists, or a
 non-finite loss, restores the last good state. Beams with non-finite values or a depth outside the
@@ -78,7 +84,7 @@ class MapConfig:
         uncertain_inputs: draw each input from N(x_j, Omega_j) at every step.
         initial_lengthscale: initial Matérn lengthscale, m (clipped into its bounds).
         max_lengthscale_fraction: upper bound of the lengthscale as a share of the area's
-            shorter side (at least twice the inducing spacing).
+            shorter side (at least 1.25 inducing spacings).
         min_noise_std: lower bound of the likelihood's noise standard deviation, m.
         learn_inducing: learn the inducing points' locations (projected back into the area after
             each step) instead of keeping the regular layout.
@@ -87,6 +93,8 @@ class MapConfig:
         depth_margin: beams deeper or shallower than the ground truth's range by more than this
             are rejected, m.
         jitter_retry: Cholesky jitter of the retry after a failure.
+        average_decay: decay of the parameters' moving average that predictions use (0: the
+            last iterate).
         device: torch device (``cpu``, ``cuda``, ...).
         dtype: ``float32`` or ``float64``.
         prediction_batch: points per batch when predicting.
@@ -106,6 +114,7 @@ class MapConfig:
     inducing_margin: float = 0.0
     depth_margin: float = 10.0
     jitter_retry: float = 1e-3
+    average_decay: float = 0.98
     device: str = "cpu"
     dtype: str = "float32"
     prediction_batch: int = 65_536
@@ -120,6 +129,8 @@ class MapConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"MapConfig.{name} must be positive, got {value!r}")
+        if not (isinstance(self.average_decay, int | float) and 0.0 <= self.average_decay < 1.0):
+            raise ConfigError("MapConfig.average_decay must be in [0, 1)")
         if not (math.isfinite(self.inducing_margin) and self.inducing_margin >= 0):
             raise ConfigError("MapConfig.inducing_margin must be non-negative")
         if not (math.isfinite(self.steps_per_second) and self.steps_per_second >= 0):
@@ -260,7 +271,7 @@ class OnlineMap:
                               torch.as_tensor(extent + margin, dtype=self.dtype))
         spacing = math.sqrt((x1 - x0) * (y1 - y0) / cfg.num_inducing)
         longest = cfg.max_lengthscale_fraction * min(x1 - x0, y1 - y0)
-        self.lengthscale_bounds_m = (spacing, max(longest, 2.0 * spacing))
+        self.lengthscale_bounds_m = (spacing, max(longest, 1.25 * spacing))
 
         layout = _grid_layout(cfg.num_inducing, x1 - x0, y1 - y0)
         inducing = torch.as_tensor(layout * extent, dtype=self.dtype)
@@ -297,6 +308,8 @@ class OnlineMap:
         self.events = {"rejected_beams": 0, "cholesky_retries": 0, "restored_states": 0,
                        "nonfinite_losses": 0}
         self.last_loss = math.nan
+        self._average = self._parameters_copy()
+        self._averaged_steps = 0
         self._good_state = self._state()
 
     # --- data ---------------------------------------------------------------------------
@@ -403,11 +416,54 @@ class OnlineMap:
                 self.natural.step()
             self.optimizer.step()
             self._project_inducing()
+            self._update_average()
             self.steps += 1
             self.last_loss = float(loss.detach())
             if self.steps % 100 == 0:
                 self._good_state = self._state()
         return steps
+
+    def _named_parameters(self) -> Iterator[tuple[str, torch.nn.Parameter]]:
+        yield from (("model." + n, p) for n, p in self.model.named_parameters())
+        yield from (("likelihood." + n, p) for n, p in self.likelihood.named_parameters())
+
+    def _parameters_copy(self) -> dict[str, torch.Tensor]:
+        """The parameters, with a Cholesky factor held as the covariance it stands for (a
+        factor's columns can flip sign between steps; averaging factors would cancel them)."""
+        return {n: _covariance(p.detach()) if n.endswith(_CHOLESKY) else p.detach().clone()
+                for n, p in self._named_parameters()}
+
+    def reset_average(self) -> None:
+        """Restart the moving average from the current parameters (after setting them by hand)."""
+        self._average = self._parameters_copy()
+        self._averaged_steps = 0
+
+    def _update_average(self) -> None:
+        self._averaged_steps += 1
+        # 1/k until the window is full: the average of all iterates so far, unbiased at start.
+        weight = max(1.0 - self.config.average_decay, 1.0 / self._averaged_steps)
+        with torch.no_grad():
+            for name, param in self._named_parameters():
+                value = _covariance(param.detach()) if name.endswith(_CHOLESKY) else param
+                self._average[name].lerp_(value, weight)
+
+    @contextlib.contextmanager
+    def averaged(self) -> Iterator[None]:
+        """Inside this block the model holds the averaged parameters (see the module docstring)."""
+        if self.config.average_decay == 0.0:
+            yield
+            return
+        params = dict(self._named_parameters())
+        current = {n: p.detach().clone() for n, p in params.items()}
+        with torch.no_grad():
+            for name, value in self._average.items():
+                params[name].copy_(_cholesky(value) if name.endswith(_CHOLESKY) else value)
+        try:
+            yield
+        finally:
+            with torch.no_grad():
+                for name, value in current.items():
+                    params[name].copy_(value)
 
     def _project_inducing(self) -> None:
         """Put every inducing point back inside the area's (grown) bounding box."""
@@ -418,26 +474,31 @@ class OnlineMap:
         with torch.no_grad():
             points.copy_(torch.maximum(torch.minimum(points, high.to(points)), low.to(points)))
 
-    # --- diagnostics --------------------------------------------------------------------
+    # --- diagnostics (of the averaged parameters, which predictions use) -----------------
     def inducing_points(self) -> np.ndarray:
         """(m, 2) inducing points in the local frame, m."""
-        z = self.model.variational_strategy.inducing_points.detach().double().cpu().numpy()
+        with self.averaged():
+            z = self.model.variational_strategy.inducing_points.detach().double().cpu().numpy()
         return z * self.scale + self.origin
 
     @property
     def lengthscale_m(self) -> float:
         """The Matérn lengthscale in metres."""
-        return float(self.model.covar_module.base_kernel.lengthscale.detach()) * self.scale
+        with self.averaged():
+            return float(self.model.covar_module.base_kernel.lengthscale.detach()) * self.scale
 
     @property
     def prior_std_m(self) -> float:
         """Prior standard deviation of unseen seabed, m."""
-        return math.sqrt(float(self.model.covar_module.outputscale.detach())) * self.output_scale
+        with self.averaged():
+            outputscale = float(self.model.covar_module.outputscale.detach())
+        return math.sqrt(outputscale) * self.output_scale
 
     @property
     def noise_std_m(self) -> float:
         """The likelihood's noise standard deviation, m."""
-        return math.sqrt(float(self.likelihood.noise.detach()[0])) * self.output_scale
+        with self.averaged():
+            return math.sqrt(float(self.likelihood.noise.detach()[0])) * self.output_scale
 
     def _state(self) -> dict:
         return copy.deepcopy({"model": self.model.state_dict(),
@@ -465,7 +526,7 @@ class OnlineMap:
         dtype = dtype or self.dtype
         strategy = self.model.variational_strategy
         kernel = self.model.covar_module
-        with torch.no_grad():
+        with torch.no_grad(), self.averaged():
             z = strategy.inducing_points.detach().to(dtype).clone()
             lengthscale = float(kernel.base_kernel.lengthscale)
             outputscale = float(kernel.outputscale)
@@ -518,7 +579,7 @@ class OnlineMap:
         :meth:`predict`)."""
         pts = (np.stack([np.ravel(x), np.ravel(y)], 1) - self.origin) / self.scale
         self.model.eval()
-        with prediction_settings():
+        with prediction_settings(), self.averaged():
             dist = self.model(torch.as_tensor(pts, dtype=self.dtype, device=self.device))
             mean, var = dist.mean.double().cpu().numpy(), dist.variance.double().cpu().numpy()
         self.model.train()
@@ -531,11 +592,16 @@ class OnlineMap:
 
     # --- persistence --------------------------------------------------------------------
     def state_dict(self) -> dict:
-        """Everything needed to predict again: model, likelihood and normalisation."""
-        return {"model": self.model.state_dict(), "likelihood": self.likelihood.state_dict(),
+        """Everything needed to predict again: the averaged model and likelihood (what
+        predictions use) and the normalisation."""
+        with self.averaged():
+            model, likelihood = (copy.deepcopy(m.state_dict()) for m in (self.model,
+                                                                           self.likelihood))
+        return {"model": model, "likelihood": likelihood,
                 "origin": self.origin.tolist(), "scale": self.scale,
                 "output_mean": self.output_mean, "output_scale": self.output_scale,
                 "first_beams_mean": self.first_beams_mean,
+                "average": {k: v.clone() for k, v in self._average.items()},
                 "num_data": self._size, "steps": self.steps}
 
     def save(self, path: str | Path) -> None:
@@ -553,6 +619,30 @@ class OnlineMap:
         self.output_scale = float(state["output_scale"])
         self.first_beams_mean = state.get("first_beams_mean")
         self.steps = int(state["steps"])
+        self.reset_average()
+        if "average" in state:  # the exact average, so that predictions match bit for bit
+            self._average = {k: v.to(self.device, self.dtype) for k, v in state["average"].items()}
+
+
+_CHOLESKY = "chol_variational_covar"
+
+
+def _covariance(factor: torch.Tensor) -> torch.Tensor:
+    lower = torch.tril(factor)
+    return lower @ lower.mT
+
+
+def _cholesky(covariance: torch.Tensor) -> torch.Tensor:
+    """Lower factor of an averaged covariance, in float64 with escalating jitter (an average of
+    float32 products can be singular to rounding)."""
+    cov = covariance.double()
+    eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
+    scale = float(torch.diagonal(cov).mean())
+    for jitter in (0.0, 1e-10, 1e-8, 1e-6, 1e-4):
+        factor, info = torch.linalg.cholesky_ex(cov + jitter * scale * eye)
+        if int(info) == 0:
+            return factor.to(covariance.dtype)
+    raise NotPSDError("the averaged variational covariance is not positive definite")
 
 
 def _grid_layout(count: int, width: float, height: float) -> np.ndarray:
