@@ -55,7 +55,7 @@ class BOConfig:
     heading_beta: float = 4.0
     value_step: float = 2.0
     value_across: int = 12
-    value_cell: float = 2.0
+    value_cell: float = 4.0
     fantasy_step: float = 4.0
     fantasy_across: int = 8
     num_restarts: int = 2

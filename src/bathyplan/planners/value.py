@@ -13,13 +13,17 @@ Objectives (``[bo] objective``), both in the map's relative units (unseen seabed
 
 - ``ucb`` (the paper's): anomaly + sqrt(beta) sigma. Unseen seabed scores about sqrt(beta),
   surveyed seabed a few units at most.
-- ``variance``: the reduction of the posterior variance of the swept cells when the path's own
-  swath is observed, by the closed-form conditioning of the sparse posterior (each cell counted
-  once per path). 1 per unit area on unseen seabed, about 0 on surveyed seabed.
+- ``variance``: the integrated reduction of the posterior variance when the path's own swath is
+  observed (closed-form conditioning of the sparse posterior), over every cell within one
+  lengthscale of the swath, each counted once: the seabed a path makes known, including what
+  the map infers beside its swath. So a loop, whose swaths overlap their own neighbourhood, is
+  worth less per metre than a straight line over the same unseen seabed, while under ``ucb``
+  (which counts swept cells only) the two are worth the same.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -71,7 +75,7 @@ class ValueSettings:
     beta: float = 100.0
     step: float = 2.0
     across: int = 12
-    cell: float = 2.0
+    cell: float = 4.0
     fantasy_step: float = 4.0
     fantasy_across: int = 8
 
@@ -111,9 +115,13 @@ def swath_points(
     return _swath(posterior, pose, swath, across).reshape(-1, 2)
 
 
-def _swath(posterior: SparsePosterior, pose: np.ndarray, swath: SwathModel, across: int
-           ) -> np.ndarray:
+def _swath(posterior: SparsePosterior, pose: np.ndarray, swath: SwathModel, across: int,
+           max_spacing: float | None = None) -> np.ndarray:
+    """(n_pose, k, 2) points across the swath at each pose: ``across`` of them, or more so that
+    they are at most ``max_spacing`` apart on the widest swath."""
     half = swath.half_width(posterior, pose[:, 0], pose[:, 1])
+    if max_spacing is not None and len(half):
+        across = max(across, math.ceil(2.0 * float(half.max()) / max_spacing))
     u = (np.arange(across) + 0.5) / across * 2.0 - 1.0
     offset = (u[None, :] * half[:, None])[..., None] * starboard(pose[:, 2])[:, None, :]
     return pose[:, None, :2] + offset  # (n_pose, across, 2)
@@ -136,32 +144,35 @@ def path_values(
         settings: objective and sampling.
         allowed: region the path should stay in (the survey area), with ``margin`` m around it.
     """
+    # Points at most half a cell apart along and across: every cell under the swath is hit
+    # whatever the sampling phase, so a second pass over the same seabed finds no new cell.
+    step = min(settings.step, 0.5 * settings.cell)
     poses, owner = [], []
     for k, path in enumerate(paths):
-        sampled = path.sample_every(settings.step)
+        sampled = path.sample_every(step)
         poses.append(sampled)
         owner.append(np.full(len(sampled), k))
     pose = np.concatenate(poses)
     who = np.concatenate(owner)
-    points = _swath(posterior, pose, swath, settings.across)
+    points = _swath(posterior, pose, swath, settings.across, 0.5 * settings.cell)
     cells = np.floor(points / settings.cell).astype(np.int64)
-    path_of_point = np.repeat(who, settings.across)
+    path_of_point = np.repeat(who, points.shape[1])
     flat_cells = cells.reshape(-1, 2)
     # Distinct (path, cell) pairs: each path counts each cell once.
     keys = np.unique(np.column_stack([path_of_point, flat_cells]), axis=0)
-    unique_cells, cell_index = np.unique(keys[:, 1:], axis=0, return_inverse=True)
-    centres = (unique_cells + 0.5) * settings.cell
     area = settings.cell**2
+    n = len(paths)
     if settings.objective == "ucb":
+        unique_cells, cell_index = np.unique(keys[:, 1:], axis=0, return_inverse=True)
+        centres = (unique_cells + 0.5) * settings.cell
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
         per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
+        value = np.bincount(keys[:, 0], weights=per_cell * area, minlength=n)
     elif settings.objective == "variance":
-        per_cell = _variance_reduction(posterior, paths, keys, centres, cell_index.ravel(),
-                                       swath, settings)
+        value = np.array([_variance_reduction(posterior, path, swath, settings)
+                          for path in paths])
     else:
         raise ValueError(f"unknown objective {settings.objective!r}; expected one of {OBJECTIVES}")
-    n = len(paths)
-    value = np.bincount(keys[:, 0], weights=per_cell * area, minlength=n)
     swept = np.bincount(keys[:, 0], minlength=n) * area
     length = np.array([p.length for p in paths])
     if allowed is not None:
@@ -175,23 +186,21 @@ def path_values(
     return PathValues(value, length, outside, swept.astype(float))
 
 
-def _variance_reduction(posterior: SparsePosterior, paths: Sequence[DubinsPath], keys: np.ndarray,
-                        centres: np.ndarray, cell_index: np.ndarray, swath: SwathModel,
-                        settings: ValueSettings) -> np.ndarray:
-    """Per (path, cell) pair: sigma_rel^2 before minus after observing the path's swath."""
-    _, before = posterior.predict_relative(centres[:, 0], centres[:, 1])
-    reduction = np.empty(len(keys))
-    for k, path in enumerate(paths):
-        mine = keys[:, 0] == k
-        if not mine.any():
-            continue
-        observed = swath_points(posterior, path, swath, settings.fantasy_step,
-                                settings.fantasy_across)
-        after = posterior.condition(observed[:, 0], observed[:, 1], np.zeros(len(observed)))
-        cells = centres[cell_index[mine]]
-        _, sigma_after = after.predict_relative(cells[:, 0], cells[:, 1])
-        reduction[mine] = np.clip(before[cell_index[mine]] ** 2 - sigma_after**2, 0.0, None)
-    return reduction
+def _variance_reduction(posterior: SparsePosterior, path: DubinsPath, swath: SwathModel,
+                        settings: ValueSettings) -> float:
+    """Integrated reduction of sigma_rel^2 (m^2) when the path's swath is observed: over a grid of
+    ``2 x cell`` metres covering the swath grown by one lengthscale."""
+    observed = swath_points(posterior, path, swath, settings.fantasy_step, settings.fantasy_across)
+    after = posterior.condition(observed[:, 0], observed[:, 1], np.zeros(len(observed)))
+    reach = posterior.lengthscale * posterior.scale
+    spacing = 2.0 * settings.cell
+    lo = np.floor((observed.min(axis=0) - reach) / spacing) * spacing
+    hi = observed.max(axis=0) + reach
+    xx, yy = np.meshgrid(np.arange(lo[0], hi[0], spacing) + 0.5 * spacing,
+                         np.arange(lo[1], hi[1], spacing) + 0.5 * spacing)
+    _, before = posterior.predict_relative(xx, yy)
+    _, remaining = after.predict_relative(xx, yy)
+    return float(np.clip(before**2 - remaining**2, 0.0, None).sum() * spacing**2)
 
 
 def mean_sigma_around(

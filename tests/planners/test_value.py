@@ -1,0 +1,42 @@
+import math
+
+import numpy as np
+
+from bathyplan.map.svgp import MapConfig
+from bathyplan.planners.value import SwathModel, ValueSettings, path_values
+from bathyplan.survey.mapping import scenario_map
+from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.vehicle import DubinsPath, Pose
+
+
+def _prior_posterior():
+    scenario = load_scenario("synthetic")
+    online = scenario_map(scenario, MapConfig(num_inducing=36), seed=0)
+    x0, y0, _, _ = scenario.area.bounds
+    online.add_beams(np.array([x0]), np.array([y0]), np.array([-15.0]), np.zeros((1, 3)))
+    return scenario, online.snapshot()
+
+
+def test_sweeping_the_same_seabed_twice_adds_length_but_no_value():
+    scenario, posterior = _prior_posterior()
+    x0, y0, x1, y1 = scenario.area.bounds
+    south = Pose(0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.0)
+    north = Pose(south.x, south.y + 20.0, math.pi)  # half a turn at the 10 m radius
+    once = DubinsPath([south, north, south], 10.0)  # one full circle
+    twice = DubinsPath([south, north, south, north, south], 10.0)  # the same circle twice
+    for objective in ("ucb", "variance"):
+        values = path_values(posterior, [once, twice], SwathModel(-1.0, 1.0),
+                             ValueSettings(objective=objective))
+        assert values.length[1] > 1.99 * values.length[0]
+        assert values.swept[1] <= 1.1 * values.swept[0]  # only cells on the swath edges differ
+        assert values.value[1] < 1.2 * values.value[0], (objective, values.value)
+        assert values.per_metre[1] < 0.6 * values.per_metre[0]
+
+
+def test_ucb_on_unseen_seabed_is_sqrt_beta_per_square_metre():
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    path = DubinsPath([Pose(x0 + 100.0, y0 + 60.0, 0.5), Pose(x0 + 160.0, y0 + 120.0, 0.9)], 10.0)
+    values = path_values(posterior, [path], SwathModel(-1.0, 1.0), ValueSettings(beta=100.0))
+    # Unseen seabed: anomaly 0 and relative sigma 1 (the prior), so the mean objective is 10.
+    assert abs(values.mean_objective[0] - 10.0) < 0.2
