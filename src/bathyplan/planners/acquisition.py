@@ -44,20 +44,8 @@ class PosteriorModel(Model):
     def posterior(self, X: torch.Tensor, output_indices=None, observation_noise=False,
                   posterior_transform=None, **kwargs) -> GPyTorchPosterior:
         mean, cov = self._posterior.joint_relative(X)
-        return GPyTorchPosterior(MultivariateNormal(mean, nearest_psd(cov, self._jitter)))
-
-
-def nearest_psd(cov: torch.Tensor, floor: float) -> torch.Tensor:
-    """(..., q, q) covariances with their eigenvalues raised to at least ``floor``.
-
-    The sparse posterior's joint covariance is a small difference of large terms; where the map
-    is confident, or candidates nearly coincide, rounding leaves it slightly indefinite and a
-    fixed jitter is not always enough (Cholesky failures in qUCB). Projecting onto the PSD cone
-    keeps the gradient path (``eigh`` is differentiable) and changes nothing for a sound matrix.
-    """
-    symmetric = 0.5 * (cov + cov.mT)
-    values, vectors = torch.linalg.eigh(symmetric)
-    return (vectors * values.clamp_min(floor).unsqueeze(-2)) @ vectors.mT
+        eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
+        return GPyTorchPosterior(MultivariateNormal(mean, cov + self._jitter * eye))
 
 
 class DiscPenalty(torch.nn.Module):

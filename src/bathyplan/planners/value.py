@@ -158,12 +158,20 @@ def path_values(
     cells = np.floor(points / settings.cell).astype(np.int64)
     path_of_point = np.repeat(who, points.shape[1])
     flat_cells = cells.reshape(-1, 2)
-    # Distinct (path, cell) pairs: each path counts each cell once.
-    keys = np.unique(np.column_stack([path_of_point, flat_cells]), axis=0)
+    # Distinct (path, cell) pairs: each path counts each cell once. One integer key per pair
+    # (np.unique over rows is an order of magnitude slower).
+    low = flat_cells.min(axis=0)
+    span = flat_cells.max(axis=0) - low + 1
+    code = (path_of_point * span[0] + (flat_cells[:, 0] - low[0])) * span[1] \
+        + (flat_cells[:, 1] - low[1])
+    code = np.unique(code)
+    cell_code, path_index = code % (span[0] * span[1]), code // (span[0] * span[1])
+    keys = np.column_stack([path_index, cell_code // span[1] + low[0], cell_code % span[1] + low[1]])
     area = settings.cell**2
     n = len(paths)
     if settings.objective == "ucb":
-        unique_cells, cell_index = np.unique(keys[:, 1:], axis=0, return_inverse=True)
+        unique_code, cell_index = np.unique(cell_code, return_inverse=True)
+        unique_cells = np.column_stack([unique_code // span[1] + low[0], unique_code % span[1] + low[1]])
         centres = (unique_cells + 0.5) * settings.cell
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
         per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
