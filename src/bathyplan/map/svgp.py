@@ -416,8 +416,9 @@ class OnlineMap:
                 self.natural.step()
             self.optimizer.step()
             self._project_inducing()
-            self._update_average()
             self.steps += 1
+            if self.steps % _AVERAGE_EVERY == 0:
+                self._update_average()
             self.last_loss = float(loss.detach())
             if self.steps % 100 == 0:
                 self._good_state = self._state()
@@ -439,9 +440,11 @@ class OnlineMap:
         self._averaged_steps = 0
 
     def _update_average(self) -> None:
+        """Fold the current iterate into the average (every ``_AVERAGE_EVERY`` steps: the
+        covariance product costs a 250^3 matrix product)."""
         self._averaged_steps += 1
         # 1/k until the window is full: the average of all iterates so far, unbiased at start.
-        weight = max(1.0 - self.config.average_decay, 1.0 / self._averaged_steps)
+        weight = max(1.0 - self.config.average_decay**_AVERAGE_EVERY, 1.0 / self._averaged_steps)
         with torch.no_grad():
             for name, param in self._named_parameters():
                 value = _covariance(param.detach()) if name.endswith(_CHOLESKY) else param
@@ -625,6 +628,7 @@ class OnlineMap:
 
 
 _CHOLESKY = "chol_variational_covar"
+_AVERAGE_EVERY = 5
 
 
 def _covariance(factor: torch.Tensor) -> torch.Tensor:
