@@ -27,12 +27,12 @@ import numpy as np
 import torch
 
 from bathyplan.config import MetricsConfig, RunConfig
-from bathyplan.map.svgp import MapConfig, OnlineMap
+from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.registry import make_planner
 from bathyplan.planners.value import swath_points
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import SurveyMapper
+from bathyplan.survey.mapping import SurveyMapper, scenario_map
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.vehicle import DubinsPath, Pose
 
@@ -54,7 +54,7 @@ def main() -> None:
 
     scenario = load_scenario("sh2007-5ha")
     config = RunConfig().replace("survey", budget=args.warmup)
-    online = OnlineMap(scenario.area, MapConfig(), scenario.bathymetry.elevation_range, seed=0)
+    online = scenario_map(scenario, MapConfig(), seed=0)
     mapper = SurveyMapper(scenario, online, MetricsConfig(interval=1e9, stride=8))
     run_survey(scenario, make_planner("lawnmower", scenario, config), config,
                observers=[mapper])
@@ -82,7 +82,7 @@ def main() -> None:
         print(f"    {label:<24}{_spread(parts[name])}")
     median = statistics.median(parts["total_s"])
     print(f"    paper (Jetson Orin): 3.5 + 10.7 + 0.8 = 15 s; median t_r here {median:.2f} s, "
-          f"{15.0 / median:.1f}x faster; target <= 5 s: {'meets' if median <= 5 else 'MISSES'}")
+          f"{15.0 / median:.1f}x faster; target <= 1 s: {'meets' if median <= 1 else 'MISSES'}")
 
     # Conditioning: closed form against the slow way on the same data. The map's kernel and
     # inducing points, q reset to the prior; data: real beams of the warm-up plus MBES beams
@@ -98,8 +98,9 @@ def main() -> None:
     y = np.concatenate([real_xy[:, 1], pts[:, 1]])
     values = np.concatenate([real_z, fantasy])
 
-    slow_map = OnlineMap(scenario.area, MapConfig(dtype="float64", uncertain_inputs=False),
-                         seed=0)
+    # The last iterate, not an average: the slow way is judged on where its optimiser ended.
+    slow_map = scenario_map(scenario, MapConfig(dtype="float64", uncertain_inputs=False,
+                                                average_decay=0.0), seed=0)
     slow_map.model.load_state_dict(online.model.state_dict())
     slow_map.likelihood.load_state_dict(online.likelihood.state_dict())
     slow_map.model.double()

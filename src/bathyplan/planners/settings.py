@@ -47,7 +47,7 @@ class BOConfig:
     border_margin: float = 10.0
     path_margin: float = 20.0
     exclusion_turning_radii: float = 3.0
-    edge_headings: int = 8
+    edge_headings: int = 4
     rollout_radius: float = 15.0
     rollout_samples: int = 64
     heading_initial: int = 6
