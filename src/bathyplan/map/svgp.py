@@ -32,7 +32,10 @@ measured worse (docs/design.md, "Map").
 
 Training: the minibatch ELBO with M beams drawn uniformly from all N_t beams so far and
 ``num_data = N_t`` (not M); each step draws every input afresh from ``N(x_j, Omega_j)`` (uncertain
-inputs; switch off with ``uncertain_inputs = False``), with Adam. ``natural_gradient`` switches the
+inputs; switch off with ``uncertain_inputs = False``), with Adam at ``adam_eps = 1e-4``: with
+the usual 1e-8, Adam's per-parameter normalisation moved the inducing values that no beam
+constrains by the full step size on gradients of 1e-6, and the map drifted off the prior over
+unsurveyed seabed. ``natural_gradient`` switches the
 variational distribution to GPyTorch's natural-gradient steps (``NGD``); measured on the synthetic
 lawn-mower it ends with a better map but drifts metres off over unsurveyed seabed mid-survey, so
 it is off by default (docs/design.md, "Map").
@@ -77,6 +80,10 @@ class MapConfig:
         num_inducing: inducing points (paper: 250).
         minibatch: beams per training step, M (paper: 1024).
         learning_rate: Adam's step size (hyperparameters and inducing points).
+        adam_eps: Adam's epsilon: gradients far below it barely move a parameter. The default
+            1e-8 let the inducing values that no beam constrains random-walk at the full step
+            size (Adam divides by the gradient's own scale), and the map drifted metres off over
+            unsurveyed seabed; 1e-4 keeps them near the prior (docs/design.md, "Map").
         natural_gradient: natural-gradient steps for the variational distribution (else Adam
             on a Cholesky-parameterised one, the paper's).
         natural_learning_rate: natural-gradient step of the variational distribution.
@@ -103,6 +110,7 @@ class MapConfig:
     num_inducing: int = 250
     minibatch: int = 1024
     learning_rate: float = 0.02
+    adam_eps: float = 1e-4
     natural_gradient: bool = False
     natural_learning_rate: float = 0.1
     steps_per_second: float = 2.0
@@ -124,7 +132,7 @@ class MapConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"MapConfig.{name} must be a positive integer, got {value!r}")
-        for name in ("learning_rate", "natural_learning_rate", "initial_lengthscale",
+        for name in ("learning_rate", "adam_eps", "natural_learning_rate", "initial_lengthscale",
                      "max_lengthscale_fraction", "min_noise_std", "jitter_retry"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -295,7 +303,7 @@ class OnlineMap:
             if variational else None
         self.optimizer = torch.optim.Adam(
             [p for p in [*self.model.parameters(), *self.likelihood.parameters()]
-             if id(p) not in known], lr=cfg.learning_rate)
+             if id(p) not in known], lr=cfg.learning_rate, eps=cfg.adam_eps)
         self.output_mean = self.prior.centre
         self.output_scale = self.prior.spread
         self.first_beams_mean: float | None = None
