@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from bathyplan.cli.main import main
@@ -154,3 +155,16 @@ def test_report_says_never_and_gives_the_lawnmower_no_saving(tmp_path):
     assert table and all("nan" not in line.lower() for line in table)
     lawnmower = next(line for line in table if line.startswith("| lawnmower"))
     assert lawnmower.split("|")[6].strip() == "—"
+
+
+def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
+    from bathyplan.experiments.report import least_sweep_rate
+
+    d = np.arange(0.0, 1001.0, 50.0)
+    coverage = np.minimum(d / 1000.0, 1.0)  # 1 ha at 10 m^2/m ...
+    coverage[(d > 300) & (d <= 500)] = 0.3  # ... except a 200 m stall
+    coverage = np.maximum.accumulate(coverage)
+    rate = least_sweep_rate({"distance_m": d, "coverage": coverage}, 10_000.0)
+    assert rate == pytest.approx(0.0)
+    assert least_sweep_rate({"distance_m": d, "coverage": d / 1000.0}, 10_000.0) == \
+        pytest.approx(10.0)

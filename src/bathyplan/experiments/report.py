@@ -63,13 +63,33 @@ def _number(value: float, digits: int) -> str:
     return f"{value:.{digits}f}" if np.isfinite(value) else "—"
 
 
+def least_sweep_rate(metrics: dict[str, np.ndarray], area_m2: float, window: float = 200.0,
+                     until: float = 0.9) -> float:
+    """Least new seabed per metre (m^2/m) over any ``window`` m of path before ``until`` coverage.
+
+    From the checkpoints' coverage; NaN when the run never spans a whole window before it.
+    """
+    d, cov = metrics["distance_m"], metrics["coverage"]
+    rates = []
+    for k, start in enumerate(d):
+        end = np.searchsorted(d, start + window - 1e-6)
+        if end >= len(d) or cov[end] >= until:
+            continue
+        rates.append((cov[end] - cov[k]) * area_m2 / (d[end] - start))
+    return float(min(rates)) if rates else float("nan")
+
+
 def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
-    """Median path length over straight-line distance and new seabed swept per metre."""
+    """Median path length over straight-line distance, new seabed swept per metre, and the
+    least sweep rate over 200 m before 90 % coverage (worst run)."""
     ratios = [p["length_ratio"] for r in group for p in r["plans"] if "length_ratio" in p]
     swept = [p["swept_m2_per_m"] for r in group for p in r["plans"]
              if p.get("flown_m", 0) > 0 and "swept_m2_per_m" in p]
+    least = [least_sweep_rate(r["metrics"], r["summary"]["area_ha"] * 1e4) for r in group]
+    least = [v for v in least if np.isfinite(v)]
     return {"median_length_ratio": float(np.median(ratios)) if ratios else float("nan"),
-            "median_swept_m2_per_m": float(np.median(swept)) if swept else float("nan")}
+            "median_swept_m2_per_m": float(np.median(swept)) if swept else float("nan"),
+            "least_sweep_m2_per_m": float(min(least)) if least else float("nan")}
 
 
 def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
@@ -216,8 +236,9 @@ def write_report(root: Path) -> Path:
         lines += [
                   "| planner | seeds | final RMSE (m) | runs reaching the lawn-mower level | "
                   "distance to finish (m) | saving | residual gap (% RMSE(0)) | final coverage | "
-                  "path / straight line | new seabed (m²/m) | plans per outcome |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "path / straight line | new seabed (m²/m) | least over 200 m (m²/m) | "
+                  "plans per outcome |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
             shares = ", ".join(f"{k[6:].replace('_', ' ')} {100 * v:.0f} %"
                                for k, v in row.items() if k.startswith("plans_"))
@@ -231,6 +252,7 @@ def write_report(root: Path) -> Path:
                 f"{100 * row['residual_gap']:.2f} | {100 * row['final_coverage']:.1f} % | "
                 f"{_number(row['median_length_ratio'], 2)} | "
                 f"{_number(row['median_swept_m2_per_m'], 1)} | "
+                f"{_number(row['least_sweep_m2_per_m'], 1)} | "
                 f"{shares} |")
         lines.append("")
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
@@ -239,7 +261,8 @@ def write_report(root: Path) -> Path:
     lines += ["", f"Distance to finish: the first d with RMSE(d) <= RMSE_LM(final) + "
               f"{FINISH_MARGIN:g} RMSE(0) (mean over the runs that reach it; 'never' if none); "
               "saving = 1 - d_finish / d_LM. Path / straight line and new seabed per metre are "
-              "medians over plans.", ""]
+              "medians over plans; 'least over 200 m' is the worst run's least new seabed per "
+              "metre over any 200 m of path before 90 % coverage (from the checkpoints).", ""]
     report = root / "report.md"
     report.write_text("\n".join(lines))
     return report
