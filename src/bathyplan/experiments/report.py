@@ -156,7 +156,8 @@ def figure3(runs: dict[tuple[str, str], list[dict]], scenario: str, path: Path) 
 
 
 def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
-    """Time-lapse of map mean and path, ``planner`` against the lawn-mower (seed 0).
+    """Time-lapse of map mean, its sigma and the path, ``planner`` against the lawn-mower
+    (seed 0): for each, a row of means and a row of sigmas (depth sigma, one colour scale).
 
     Returns False when the runs or their checkpoints are missing.
     """
@@ -174,26 +175,34 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
     extent = window_extent(world, rows, cols)
     truth = world.bathymetry.elevation[rows, cols]
     vmin, vmax = np.nanpercentile(truth, [1, 99])
-    fig, axes = plt.subplots(2, 4, figsize=(16, 8.5), sharex=True, sharey=True)
-    for row, folder in enumerate(folders):
+    fig, axes = plt.subplots(4, 4, figsize=(16, 16), sharex=True, sharey=True)
+    sigma_max = None
+    for index, folder in enumerate(folders):
+        row, sigma_row = 2 * index, 2 * index + 1
         online = scenario_map(world, config.map)
         checkpoints = sorted((float(p.stem[4:-1]), p) for p in (folder / "checkpoints").glob(
             "map_*m.pt"))
         track = np.loadtxt(folder / "trajectory_true.csv", delimiter=",", skiprows=1, ndmin=2)
         axes[row, 0].imshow(truth, origin="lower", extent=extent, vmin=vmin, vmax=vmax)
         axes[row, 0].set_title("ground truth", fontsize=9)
+        axes[sigma_row, 0].axis("off")
         for k, moment in enumerate(moments, start=1):
             distance, checkpoint = min(checkpoints, key=lambda c: abs(c[0] - moment))
             online.load(checkpoint)
-            mean, _ = predict_window(online, world)
-            ax = axes[row, k]
-            ax.imshow(mean, origin="lower", extent=extent, vmin=vmin, vmax=vmax)
+            mean, std = predict_window(online, world)
+            sigma_max = sigma_max or float(np.nanpercentile(std, 99))
             done = track[track[:, 1] <= distance]
-            ax.plot(done[:, 2], done[:, 3], color="black", lw=0.7)
-            ax.set_title(f"{folder.parent.name}: map after {distance:,.0f} m", fontsize=9)
+            for ax, image, kwargs, what in (
+                    (axes[row, k], mean, {"vmin": vmin, "vmax": vmax}, "mean"),
+                    (axes[sigma_row, k], std, {"vmin": 0.0, "vmax": sigma_max, "cmap": "magma"},
+                     "σ")):
+                ax.imshow(image, origin="lower", extent=extent, **kwargs)
+                ax.plot(done[:, 2], done[:, 3], color="black" if what == "mean" else "white",
+                        lw=0.7)
+                ax.set_title(f"{folder.parent.name}: {what} after {distance:,.0f} m", fontsize=9)
     for ax in axes.ravel():
         ax.set_aspect("equal")
-    fig.suptitle(f"{scenario}: map posterior mean and path (black), seed 0", fontsize=11)
+    fig.suptitle(f"{scenario}: map posterior mean and σ with the path, seed 0", fontsize=11)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return True

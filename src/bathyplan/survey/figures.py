@@ -102,3 +102,40 @@ def rmse_figure(metrics: dict[str, np.ndarray], title: str, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def uncertainty_figure(metrics: dict[str, np.ndarray], title: str, path: Path) -> None:
+    """The map's uncertainty diagnostics against distance (see :mod:`bathyplan.survey.mapping`):
+    calibration, sigma near and far from the beams, inducing points inside, hyperparameters."""
+    d = metrics["distance_m"]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    ax = axes[0]
+    ax.plot(d, 100 * metrics["within_2sigma"], color="tab:green", label="cells within 2σ")
+    ax.plot(d, 100 * metrics["inducing_inside"], color="tab:purple", ls="--",
+            label="inducing points inside")
+    ax.axhline(90, color="grey", lw=0.8, ls=":", label="90 %")
+    ax.set_ylim(0, 102)
+    ax.set_ylabel("%")
+    ax.set_title("calibration and capacity", fontsize=9)
+    ax = axes[1]
+    ax.plot(d, metrics["sigma_far_m"], color="tab:red", label="σ > 30 m from every beam")
+    ax.plot(d, metrics["sigma_near_m"], color="tab:blue", label="σ within 2 m of a beam")
+    ax.plot(d, metrics["prior_sigma_m"], color="grey", ls="--", label="prior σ")
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("median latent σ (m)")
+    ax.set_title("σ: seen against unseen seabed", fontsize=9)
+    ax = axes[2]
+    ax.plot(d, metrics["lengthscale_m"], color="tab:brown", label="lengthscale (m)")
+    twin = ax.twinx()
+    twin.plot(d, metrics["noise_sigma_m"], color="tab:cyan", ls="--", label="noise σ (m)")
+    twin.set_ylabel("noise σ (m)")
+    ax.set_ylabel("lengthscale (m)")
+    ax.set_title("hyperparameters", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("distance travelled (m)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -81,9 +81,12 @@ def run_to_folder(
             "train_steps": mapper.map.steps, "map_events": dict(mapper.map.events),
         }
         if figures:
-            from bathyplan.survey.figures import map_figure, rmse_figure
+            from bathyplan.survey.figures import map_figure, rmse_figure, uncertainty_figure
 
             map_figure(result, scenario, mean, std, out / "map.png")
+            uncertainty_figure(read_metrics(out / "metrics.csv"),
+                               f"{scenario.name} — {planner_name}: map uncertainty",
+                               out / "uncertainty.png")
             rmse_figure(read_metrics(out / "metrics.csv"),
                         f"{scenario.name} — {planner_name}", out / "rmse.png")
     info = write_run(result, scenario, planner_name, resolved, out, figure=figures, extra=extra)
