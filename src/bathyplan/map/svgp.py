@@ -7,9 +7,10 @@ regular grid over the survey area's bounding box, a whitened ``VariationalStrate
 
 Normalisation: inputs are mapped to the survey area's bounding box by one isotropic scale (the box's
 longer side maps to 1, so the Matérn lengthscale is isotropic in metres), never raw projected
-coordinates. Outputs are standardised by a :class:`DepthPrior`: the depth range a surveyor knows
-before the survey (a chart; in the simulator, robust percentiles of the ground truth inside the
-area, the same knowledge the lawn-mower's line spacing uses). It is fixed for the whole survey, so
+coordinates. Outputs are standardised by a :class:`DepthPrior`: what a surveyor knows of the depths
+before the survey (a chart; in the simulator, the ground truth inside the area, the same
+knowledge the lawn-mower's line spacing uses): their mean, and the spread within which 95 % of
+them lie at 2 spreads. It is fixed for the whole survey, so
 the planners' units never move: the prior mean of unseen seabed is 0 (the chart's centre) and its
 prior standard deviation is ``sqrt(outputscale)``, at least 1 (the chart's spread).
 
@@ -170,10 +171,14 @@ class DepthPrior:
 
     @classmethod
     def from_elevations(cls, elevations: np.ndarray, min_spread: float = 0.05) -> DepthPrior:
-        """A prior from a chart's elevations: the mid-point and a quarter of the 1-99 % range.
+        """A prior from a chart's elevations: their mean, and the spread that makes the chart
+        itself calibrated (95 % of its cells within 2 spreads of the mean).
 
-        Percentiles, not the extremes, so a spike in the chart does not set the scale; a quarter
-        of the range so that +-2 spreads span it.
+        The mean, not the mid-range: the prior map's error over unseen seabed is smallest there,
+        and an offset the GP has to learn is expensive in the whitened parameters (on
+        sh2007-10ha, whose depths are skewed by the channel, the mid-range left the lawn-mower's
+        final map at 0.274 m). Cells outside the 1-99 % range are left out of both, so a spike
+        in the chart does not set the scale.
 
         Args:
             elevations: any shape; NaN is ignored.
@@ -184,7 +189,10 @@ class DepthPrior:
         if z.size == 0:
             raise ConfigError("depth prior: the chart has no finite elevation in the area")
         low, high = np.percentile(z, [1.0, 99.0])
-        return cls(float(0.5 * (low + high)), max(float(high - low) / 4.0, min_spread))
+        z = z[(z >= low) & (z <= high)]
+        centre = float(z.mean())
+        spread = float(np.percentile(np.abs(z - centre), 95.0)) / 2.0
+        return cls(centre, max(spread, min_spread))
 
     @classmethod
     def from_range(cls, low: float, high: float) -> DepthPrior:
