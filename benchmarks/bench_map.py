@@ -34,7 +34,7 @@ from bathyplan.config import RunConfig
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map
+from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map, share_inside
 from bathyplan.world.scenarios import load_scenario
 
 BASELINE_REF = "f28a40a"  # the map standardised by its first beams, inducing points unbounded
@@ -58,10 +58,7 @@ def _survey_row(label: str, scenario: str, out: Path) -> str:
     state = torch.load(out / "map_final.pt", weights_only=True)
     z = state["model"]["variational_strategy.inducing_points"].double().numpy()
     z = z * state["scale"] + np.asarray(state["origin"])
-    x0, y0, x1, y1 = world.area.bounds
-    tol = 1e-4 * max(x1 - x0, y1 - y0)
-    inside = np.mean((z[:, 0] >= x0 - tol) & (z[:, 0] <= x1 + tol)
-                     & (z[:, 1] >= y0 - tol) & (z[:, 1] <= y1 + tol))
+    inside = share_inside(z, world.area.bounds)
     contrast = within = "not recorded"
     if "within_2sigma" in rows[0]:
         third = min(rows, key=lambda r: abs(float(r["distance_m"]) - summary["distance_m"] / 3))

@@ -48,6 +48,7 @@ from bathyplan.world.area import SurveyArea
 from bathyplan.world.vehicle import DubinsPath, Pose, wrap_angle
 
 _OUTSIDE_PENALTY = 1e3
+_SIGMA_GRID = 5.0  # m: spacing of the grid searched for the area-wide sigma maximum
 
 
 def _bearing(a: Pose, x: float, y: float) -> float:
@@ -111,9 +112,8 @@ class _BOPlanner:
     def _sigma_maximum(self, posterior: SparsePosterior, pose: Pose) -> np.ndarray | None:
         """The nearest point of (near-)maximal sigma in the region, outside the excluded disc."""
         rx0, ry0, rx1, ry1 = self._region
-        spacing = max(self.swath.min_half_width, 5.0)
-        xs = np.arange(rx0, rx1 + 1e-9, spacing)
-        ys = np.arange(ry0, ry1 + 1e-9, spacing)
+        xs = np.arange(rx0, rx1 + 1e-9, _SIGMA_GRID)
+        ys = np.arange(ry0, ry1 + 1e-9, _SIGMA_GRID)
         xx, yy = (a.ravel() for a in np.meshgrid(xs, ys))
         distance = np.hypot(xx - pose.x, yy - pose.y)
         keep = distance >= self.exclusion_radius

@@ -90,6 +90,19 @@ class BeamDistance:
         return distance[row, col]
 
 
+def share_inside(points: np.ndarray, bounds: tuple[float, float, float, float]) -> float:
+    """Share of (n, 2) local points inside a bounding box (x0, y0, x1, y1).
+
+    A tolerance of 1e-4 of the box absorbs the float32 rounding of points projected onto its
+    edge.
+    """
+    x0, y0, x1, y1 = bounds
+    tol = 1e-4 * max(x1 - x0, y1 - y0)
+    inside = ((points[:, 0] >= x0 - tol) & (points[:, 0] <= x1 + tol)
+              & (points[:, 1] >= y0 - tol) & (points[:, 1] <= y1 + tol))
+    return float(np.mean(inside))
+
+
 class GroundTruthEvaluator:
     """Scores a map's posterior against the ground-truth cells inside the area.
 
@@ -130,15 +143,11 @@ class GroundTruthEvaluator:
             close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
             near = float(np.median(std[close])) if close.any() else np.nan
             far = float(np.median(std[distant])) if distant.any() else np.nan
-        z = online_map.inducing_points()
-        x0, y0, x1, y1 = self.bounds
-        tol = 1e-4 * max(x1 - x0, y1 - y0)  # float32 rounding of points projected onto the edge
-        inside = ((z[:, 0] >= x0 - tol) & (z[:, 0] <= x1 + tol)
-                  & (z[:, 1] >= y0 - tol) & (z[:, 1] <= y1 + tol))
+        inside = share_inside(online_map.inducing_points(), self.bounds)
         return {"rmse_m": float(np.sqrt(np.mean(error**2))), "mean_sigma_m": float(np.mean(std)),
                 "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
                 "sigma_near_m": near, "sigma_far_m": far,
-                "inducing_inside": float(np.mean(inside)),
+                "inducing_inside": inside,
                 "lengthscale_m": online_map.lengthscale_m,
                 "prior_sigma_m": online_map.prior_std_m, "noise_sigma_m": online_map.noise_std_m}
 
