@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,43 @@ import tomli_w
 from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.settings import BOConfig
+
+MAX_SEED = 2**32 - 1
+"""Seeds are 0 ... 2^32 - 1 (NumPy's and torch's generators take any of them)."""
+
+OTHER_TABLES = {
+    "scenario": {"name", "bathymetry", "area", "polygon", "cell_size", "positive_down",
+                 "source", "start"},
+    "planner": {"name"},
+}
+"""Tables a run's TOML may hold besides the :class:`RunConfig` sections, with their keys
+(``source`` and ``start`` are what a run folder's ``config.toml`` records, so that it can be given
+back as ``--config``)."""
+
+
+def check_value_type(where: str, value: Any, expected: Any) -> None:
+    """Refuse a TOML value whose type is not the field's: booleans are not numbers, strings are
+    not numbers, an integer is a valid float.
+
+    Args:
+        where: ``section.key`` for the message.
+        expected: the field's annotation (``float``, ``int``, ``bool``, ``str``, ``float | None``).
+    """
+    options = typing.get_args(expected) or (expected,)
+    for option in options:
+        if option is type(None) and value is None:
+            return
+        if option is bool and isinstance(value, bool):
+            return
+        if option is int and isinstance(value, int) and not isinstance(value, bool):
+            return
+        if option is float and isinstance(value, int | float) and not isinstance(value, bool):
+            return
+        if option is str and isinstance(value, str):
+            return
+    names = " or ".join("none" if o is type(None) else getattr(o, "__name__", str(o))
+                        for o in options)
+    raise ConfigError(f"{where} must be {names}, got {value!r}")
 
 
 def _require_positive(obj: object, *names: str) -> None:
@@ -142,6 +180,9 @@ class SurveyConfig:
     hardware_factor: float = 1.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool)
+                and 0 <= self.seed <= MAX_SEED):
+            raise ConfigError(f"the seed must be an integer in 0 ... {MAX_SEED}, got {self.seed!r}")
         if self.budget is not None:
             _require_positive(self, "budget")
         _require_positive(self, "chunk_duration", "trajectory_rate")
@@ -162,7 +203,7 @@ class LawnmowerConfig:
     overlap: float = 0.1
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.overlap < 1.0:
+        if not (isinstance(self.overlap, int | float) and 0.0 <= self.overlap < 1.0):
             raise ConfigError(f"LawnmowerConfig.overlap must be in [0, 1), got {self.overlap!r}")
 
 
@@ -221,18 +262,32 @@ class RunConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunConfig:
         """Build from a nested dictionary, refusing unknown sections and keys."""
-        sections = {f.name: f for f in dataclasses.fields(cls)}
+        sections = {f.name for f in dataclasses.fields(cls)}
+        unknown_tables = set(data) - sections - set(OTHER_TABLES)
+        if unknown_tables:
+            raise ConfigError(f"unknown table(s) [{'], ['.join(sorted(unknown_tables))}]; known: "
+                              f"{', '.join(sorted(sections | set(OTHER_TABLES)))}")
+        for name, keys in OTHER_TABLES.items():
+            values = data.get(name, {})
+            if not isinstance(values, dict):
+                raise ConfigError(f"[{name}] must be a table")
+            if set(values) - keys:
+                raise ConfigError(f"unknown key(s) in [{name}]: "
+                                  f"{', '.join(sorted(set(values) - keys))}")
+        defaults = cls()
         kwargs = {}
         for name, values in data.items():
             if name not in sections:
-                continue  # other tables (scenario, map, planner) belong to other readers
-            section_type = type(getattr(cls(), name))
-            known = {f.name for f in dataclasses.fields(section_type)}
+                continue  # [scenario] and [planner] belong to other readers
+            section_type = type(getattr(defaults, name))
+            hints = typing.get_type_hints(section_type)
             if not isinstance(values, dict):
                 raise ConfigError(f"[{name}] must be a table")
-            unknown = set(values) - known
+            unknown = set(values) - set(hints)
             if unknown:
                 raise ConfigError(f"unknown key(s) in [{name}]: {', '.join(sorted(unknown))}")
+            for key, value in values.items():
+                check_value_type(f"[{name}] {key}", value, hints[key])
             kwargs[name] = section_type(**values)
         return cls(**kwargs)
 

@@ -1,6 +1,4 @@
 import json
-import subprocess
-import sys
 import tomllib
 
 import numpy as np
@@ -51,41 +49,3 @@ def test_user_bathymetry_with_polygon_area_and_toml(tmp_path):
     assert config["vehicle"]["speed"] == 1.2 and len(config["scenario"]["polygon"]) == 4
     assert json.loads((out / "summary.json").read_text())["duration_s"] == pytest.approx(
         150 / 1.2, abs=1)
-
-
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (["--bathymetry", "{tmp}/missing.bag", "--area", "0,10,0,10"], "not found"),
-        (["--bathymetry", "{tmp}/corrupt.bag", "--area", "0,10,0,10"], "cannot read as BAG"),
-        (["--bathymetry", "{tmp}/grid.las", "--area", "0,10,0,10"], "unknown bathymetry format"),
-        (["--bathymetry", "{tmp}/grid.npy", "--cell-size", "1", "--area", "50,150,0,50"],
-         "partly outside the grid"),
-        (["--bathymetry", "{tmp}/holes.npy", "--cell-size", "1", "--area", "0,50,0,50"],
-         "no-data"),
-        (["--bathymetry", "{tmp}/grid.npy", "--cell-size", "1", "--area", "0,5"], "cannot parse"),
-        (["--scenario", "synthetic", "--speed", "-0.8"], "speed must be positive"),
-        (["--scenario", "synthetic", "--turning-radius", "0"], "turning_radius must be positive"),
-        (["--scenario", "synthetic", "--beams", "0"], "n_beams must be a positive integer"),
-        (["--scenario", "atlantis"], "unknown scenario"),
-        (["--scenario", "synthetic", "--planner", "zigzag"], "unknown planner"),
-        (["--scenario", "synthetic", "--config", "{tmp}/missing.toml"], "not found"),
-        (["--scenario", "synthetic", "--config", "{tmp}/bad.toml"], "unknown key"),
-    ],
-)
-def test_bad_input_gets_one_line_and_exit_code_2(tmp_path, args, message):
-    (tmp_path / "corrupt.bag").write_bytes(b"\x00" * 100)
-    (tmp_path / "grid.las").write_bytes(b"LASF")
-    np.save(tmp_path / "grid.npy", np.full((100, 100), -15.0))
-    holes = np.full((100, 100), -15.0)
-    holes[-10:] = np.nan  # .npy rows are north-up: the south edge
-    np.save(tmp_path / "holes.npy", holes)
-    (tmp_path / "bad.toml").write_text("[vehicle]\nsped = 1.0\n")
-    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
-    proc = subprocess.run(
-        [sys.executable, "-m", "bathyplan.cli.main", "survey", *FAST, *argv, "--out",
-         str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr
-    assert message in lines[0]

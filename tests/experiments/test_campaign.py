@@ -168,3 +168,90 @@ def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
     assert rate == pytest.approx(0.0)
     assert least_sweep_rate({"distance_m": d, "coverage": d / 1000.0}, 10_000.0) == \
         pytest.approx(10.0)
+
+
+def test_a_resume_with_other_settings_is_refused_and_force_redoes_exactly_those(tmp_path):
+    out = tmp_path / "camp"
+    argv = _campaign(tmp_path, out)
+    argv[argv.index("lawnmower,myopic")] = "lawnmower"
+    assert main(argv) == 0
+    stamp = {k: (out / f"synthetic/lawnmower/seed{k:03d}/summary.json").stat().st_mtime_ns
+             for k in (0, 1)}
+    changed = list(argv)
+    changed[changed.index("--budget") + 1] = "120"
+    run = [sys.executable, "-m", "bathyplan.cli.main"]
+    refused = subprocess.run([*run, *changed], capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1
+    assert "survey.budget 150.0 -> 120.0" in refused.stderr and "--force" in refused.stderr
+
+    # One run made with other settings (its fingerprint edited): --force redoes it alone.
+    path = out / "synthetic/lawnmower/seed001/summary.json"
+    summary = json.loads(path.read_text())
+    path.write_text(json.dumps({**summary, "settings_sha256": "0" * 64}))
+    again = subprocess.run([*run, *argv, "--force"], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "1 run, 1 already complete" in again.stdout
+    assert (out / "synthetic/lawnmower/seed000/summary.json").stat().st_mtime_ns == stamp[0]
+    assert json.loads(path.read_text())["settings_sha256"] != "0" * 64
+
+
+def test_a_folder_that_no_campaign_made_is_refused_and_left_alone(tmp_path):
+    out = tmp_path / "mine"
+    (out / "failed").mkdir(parents=True)
+    (out / "failed" / "notes.json").write_text("{}")
+    assert main(_campaign(tmp_path, out)) == 2
+    assert (out / "failed" / "notes.json").read_text() == "{}"
+
+
+def test_killing_only_the_main_process_stops_the_workers(tmp_path):
+    out = tmp_path / "camp"
+    argv = [sys.executable, "-m", "bathyplan.cli.main", *_campaign(tmp_path, out)]
+    argv[argv.index("150")] = "3000"  # long runs: the workers are busy when the main dies
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / ".incomplete").glob("*/plans.jsonl"))) < 2:
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline:
+        try:
+            os.killpg(proc.pid, 0)  # any process left in the campaign's group?
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("a worker outlived the campaign's main process")
+    assert _finished(out) == []
+
+
+def test_sigint_stops_the_campaign_and_a_resume_loses_and_repeats_nothing(tmp_path):
+    out = tmp_path / "camp"
+    argv = [sys.executable, "-m", "bathyplan.cli.main", *_campaign(tmp_path, out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list((out / ".incomplete").glob("*/plans.jsonl"))) < 1:
+        time.sleep(0.1)
+    os.kill(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=30) == 130 and "interrupted" in proc.stderr.read()
+    deadline = time.time() + 10
+    while time.time() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("a worker outlived the interrupted campaign")
+    before = {run: (out / run / "summary.json").stat().st_mtime_ns for run in _finished(out)}
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert f"{4 - len(before)} run, {len(before)} already complete" in done.stdout
+    assert len(_finished(out)) == 4
+    for run, mtime in before.items():
+        assert (out / run / "summary.json").stat().st_mtime_ns == mtime

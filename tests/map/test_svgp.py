@@ -23,8 +23,9 @@ def _map(**changes):
     return OnlineMap(AREA, config, depth_range=(-20.0, -10.0), seed=0)
 
 
-def test_num_data_is_the_number_of_beams_so_far_at_every_step(monkeypatch):
-    online = _map()
+@pytest.mark.parametrize("cell", [0.0, 1.0])
+def test_num_data_counts_beams_or_the_cells_that_hold_them(monkeypatch, cell):
+    online = _map(independent_cell=cell)
     seen = []
     original = online._loss
 
@@ -37,9 +38,16 @@ def test_num_data_is_the_number_of_beams_so_far_at_every_step(monkeypatch):
     for k in range(3):
         online.add_beams(*_beams(500 * (k + 1), seed=k))
         online.train(4)
-    assert [s[0] for s in seen] == [500] * 4 + [1500] * 4 + [3000] * 4
-    assert all(num == total for num, total, _ in seen)
     assert all(batch == 128 for *_, batch in seen)
+    if cell == 0.0:  # every beam is an independent observation
+        assert [s[0] for s in seen] == [500] * 4 + [1500] * 4 + [3000] * 4
+        return
+    cells = set()
+    for k in range(3):  # beams in the same 1 m cell count once
+        x, y, *_ = _beams(500 * (k + 1), seed=k)
+        cells |= set(zip(np.floor(x).astype(int), np.floor(y).astype(int), strict=True))
+    assert seen[-1][0] == len(cells) < 3000
+    assert seen[0][0] < seen[4][0] < seen[-1][0]
 
 
 def test_training_fits_a_smooth_seabed():
@@ -153,3 +161,23 @@ def test_snapshot_for_planners_is_float64_and_matches_the_map():
     x, y, _, _ = _beams(200, seed=6)
     np.testing.assert_allclose(snapshot.predict(x, y)[0], online.predict(x, y)[0], atol=2e-3)
     assert _map().snapshot() is None  # no beam yet: nothing to plan on
+
+
+def _beams_in_one_half(n, seed=0):
+    x, y, z, omega = _beams(n, seed)
+    return 0.5 * x, y, z, omega  # x in [0, 50]: the right half never sees a beam
+
+
+@pytest.mark.parametrize("travel", [0.5, math.inf])
+def test_learned_inducing_points_stay_in_their_box(travel):
+    online = _map(learning_rate=0.05, inducing_travel=travel)
+    home = online.inducing_points().copy()
+    online.add_beams(*_beams_in_one_half(3000))
+    online.train(150)
+    points = online.model.variational_strategy.inducing_points.detach().numpy() * online.scale
+    assert np.all(points >= -1e-6) and np.all(points <= np.array([100.0, 80.0]) + 1e-6)
+    moved = np.abs(points - home)
+    assert moved.max() > 0.1  # they are learned
+    if math.isfinite(travel):
+        cell = np.array([100.0 / 6, 80.0 / 6])  # 32 points on a 100 x 80 m box: a 6 x 6 grid
+        assert np.all(moved <= travel * cell + 1e-3)

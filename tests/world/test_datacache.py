@@ -40,3 +40,26 @@ def test_unreachable_source_says_how_to_get_the_file(tmp_path):
     data = datacache.DataFile("x.bag", (tmp_path / "nowhere.bag").as_uri(), "0" * 64)
     with pytest.raises(DataError, match="BATHYPLAN_DATA"):
         datacache.fetch(data, tmp_path / "cache")
+
+
+def test_a_cached_file_that_differs_from_the_pinned_one_is_refused(tmp_path, sh2007_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    shutil.copy(sh2007_path, cache / "sh2007.bag")
+    assert datacache.fetch(datacache.SH2007, cache) == cache / "sh2007.bag"
+    assert (cache / "sh2007.bag.sha256").read_text().startswith(datacache.SH2007.sha256)
+    with (cache / "sh2007.bag").open("r+b") as fh:  # one byte changed, same size
+        fh.seek(1000)
+        byte = fh.read(1)
+        fh.seek(1000)
+        fh.write(bytes([byte[0] ^ 0xFF]))
+    with pytest.raises(DataError, match="not the pinned"):
+        datacache.fetch(datacache.SH2007, cache)
+
+
+def test_a_download_larger_than_the_limit_is_refused(tmp_path, sh2007_path, monkeypatch):
+    data = _local_copy(tmp_path, sh2007_path, datacache.SH2007.sha256)
+    monkeypatch.setattr(datacache, "MAX_DOWNLOAD_BYTES", 1000)
+    with pytest.raises(DataError, match="larger than"):
+        datacache.fetch(data, tmp_path / "cache")
+    assert not list((tmp_path / "cache").iterdir())

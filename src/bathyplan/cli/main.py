@@ -10,17 +10,25 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from bathyplan.config import RunConfig, read_toml
+from bathyplan.config import RunConfig, check_value_type, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
 from bathyplan.planners.registry import PLANNERS
 from bathyplan.world.area import SurveyArea, parse_area
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (and exit 2), like every other error."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bathyplan", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="bathyplan", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     survey = sub.add_parser("survey", help="simulate one survey and write its run folder")
@@ -36,7 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     survey.add_argument("--planner", help=f"one of: {', '.join(PLANNERS)} (default lawnmower)")
     survey.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
     survey.add_argument("--budget", type=float, help="distance budget, m (default: lawnmower pattern length)")
-    survey.add_argument("--out", type=Path, required=True, help="run folder to write")
+    survey.add_argument("--out", type=Path, required=True,
+                        help="run folder to write (must be new or empty)")
+    survey.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out folder as a whole")
     survey.add_argument("--config", type=Path, help="TOML configuration file")
     survey.add_argument("--speed", type=float, help="vehicle speed, m/s (default 0.8)")
     survey.add_argument("--turning-radius", type=float, help="minimum turning radius, m (10)")
@@ -76,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--backend", choices=["local", "ray"], default="local",
                           help="local process pool (default) or Ray")
     campaign.add_argument("--address", help="Ray cluster to join (default: start a local one)")
+    campaign.add_argument("--force", action="store_true",
+                          help="redo finished runs that were made with other settings")
     campaign.add_argument("--no-progress", action="store_true")
 
     report = sub.add_parser("report", help="report.md, figures and summary.csv of a campaign")
@@ -101,10 +114,24 @@ def _resolve_config(args: argparse.Namespace, file_data: dict[str, Any]) -> RunC
     return config.replace("metrics", interval=args.metrics_interval, stride=args.stride)
 
 
+def _numbers(where: str, value: Any, count: int | None = None) -> list[float]:
+    """A TOML list of numbers (booleans and strings refused)."""
+    ok = isinstance(value, list) and (count is None or len(value) == count) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    if not ok:
+        size = f"{count} numbers" if count else "numbers"
+        raise ConfigError(f"[scenario] {where} must be a list of {size}, got {value!r}")
+    return [float(v) for v in value]
+
+
 def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int) -> Scenario:
-    name = args.scenario or (None if args.bathymetry else table.get("name"))
-    bathymetry = args.bathymetry or (None if args.scenario else table.get("bathymetry"))
-    if name and bathymetry:
+    for key, kind in (("name", str), ("bathymetry", str), ("source", str), ("positive_down", bool)):
+        if key in table and not isinstance(table[key], kind):
+            raise ConfigError(f"[scenario] {key} must be a {kind.__name__}, got {table[key]!r}")
+    from_file = table.get("bathymetry") or table.get("source")
+    bathymetry = args.bathymetry or (None if args.scenario else from_file)
+    name = args.scenario or (None if bathymetry else table.get("name"))
+    if args.scenario and args.bathymetry:
         raise ConfigError("give either --scenario or --bathymetry, not both")
     if name:
         return load_scenario(name, seed=seed)
@@ -113,33 +140,41 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
     if args.area:
         area = parse_area(args.area)
     elif "area" in table:
-        values = table["area"]
-        if not (isinstance(values, list) and len(values) == 4):
-            raise ConfigError("[scenario] area must be [x_min, x_max, y_min, y_max]")
-        area = SurveyArea.rectangle(*map(float, values))
+        area = SurveyArea.rectangle(*_numbers("area", table["area"], 4))
     elif "polygon" in table:
-        area = SurveyArea(tuple(tuple(map(float, p)) for p in table["polygon"]))
+        vertices = table["polygon"]
+        if not isinstance(vertices, list):
+            raise ConfigError(f"[scenario] polygon must be a list of [x, y] pairs, got {vertices!r}")
+        area = SurveyArea(tuple(tuple(_numbers("polygon vertex", v, 2)) for v in vertices))
     else:
         raise ConfigError("a bathymetry file needs a survey area (--area)")
     cell_size = args.cell_size if args.cell_size is not None else table.get("cell_size")
+    if cell_size is not None:
+        check_value_type("[scenario] cell_size", cell_size, float)
     positive_down = args.depth_positive_down or bool(table.get("positive_down", False))
-    return user_scenario(bathymetry, area, cell_size=cell_size, positive_down=positive_down)
+    label = table.get("name") if not args.bathymetry else None
+    return user_scenario(bathymetry, area, cell_size=cell_size, positive_down=positive_down,
+                         name=label)
 
 
 def cmd_survey(args: argparse.Namespace) -> int:
     from bathyplan.planners.registry import make_planner
-    from bathyplan.survey.runner import run_to_folder
+    from bathyplan.survey.folders import check_output_folder, staged_folder
+    from bathyplan.survey.runner import checked_config, run_to_folder
 
     file_data = read_toml(args.config) if args.config else {}
     config = _resolve_config(args, file_data)
     scenario = _resolve_scenario(args, file_data.get("scenario", {}), config.survey.seed)
     planner_name = args.planner or file_data.get("planner", {}).get("name", "lawnmower")
-    make_planner(planner_name, scenario, config)  # refuse an unknown planner before any work
-    if args.out.exists() and not args.out.is_dir():
-        raise ConfigError(f"--out {args.out} exists and is not a folder")
+    if planner_name not in PLANNERS:
+        make_planner(planner_name, scenario, config)  # its one-line error names the choices
+    checked_config(scenario, planner_name, config, with_map=not args.no_map)
+    make_planner(planner_name, scenario, config)  # refuse bad planner settings before any work
+    check_output_folder(args.out, args.overwrite)
     print(f"bathyplan: {scenario.describe()}; planner {planner_name}", file=sys.stderr)
-    info = run_to_folder(scenario, planner_name, config, args.out, with_map=not args.no_map,
-                         progress=not args.no_progress, figures=not args.no_figure)
+    with staged_folder(args.out, overwrite=args.overwrite) as staging:
+        info = run_to_folder(scenario, planner_name, config, staging, with_map=not args.no_map,
+                             progress=not args.no_progress, figures=not args.no_figure)
     line = (f"bathyplan: {info['distance_m']:.0f} m, {info['beams']:,} beams, coverage "
             f"{100 * info['coverage']:.2f} %")
     if "rmse_final_m" in info:
@@ -171,7 +206,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     specs = campaign_runs(scenarios, planners, args.seeds)
     results = run_campaign(specs, args.out, config, args.workers, progress=not args.no_progress,
-                           backend=args.backend, address=args.address)
+                           backend=args.backend, address=args.address, force=args.force)
     failed = [r for r in results if r["status"] == "failed"]
     done = sum(r["status"] == "done" for r in results)
     skipped = sum(r["status"] == "skipped" for r in results)

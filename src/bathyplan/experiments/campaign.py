@@ -2,9 +2,18 @@
 
 Each run is written into a private temporary folder under ``DIR/.incomplete`` and moved into
 place (``DIR/SCENARIO/PLANNER/seedNNN``) by a single rename only once it is complete, so a
-folder in place is always a finished run. Started again, a campaign skips finished runs and
-redoes everything else; leftovers of killed runs are deleted first. A run that fails is recorded
-in ``DIR/failed/`` with its error and does not stop the others.
+folder in place is always a finished run. Started again, a campaign skips finished runs made
+with the same settings (their ``summary.json`` holds the sha256 of the resolved settings) and
+redoes everything else; leftovers of killed runs are deleted first. A finished run made with
+other settings is refused with the difference named, or redone with ``force``. A run that fails
+is recorded in ``DIR/failed/`` with its error and does not stop the others.
+
+Runs are ordered seed by seed (every scenario and planner of seed 0, then of seed 1, ...), so a
+campaign stopped part-way compares the planners on the same seeds.
+
+A campaign folder is marked (``.bathyplan-campaign``) when the campaign creates it; a folder that
+is not empty and not marked is refused, so the campaign only ever deletes what it made. Workers
+watch their parent and exit when it dies, so killing the campaign's main process stops them.
 
 Backends: a local process pool (one worker per core by default, one torch thread per worker),
 or Ray (``ray.init()`` of a local instance, or ``address`` to join a running cluster); a seed gives
@@ -16,7 +25,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
+import threading
 import time
+import tomllib
 import traceback
 import uuid
 from collections.abc import Sequence
@@ -33,6 +45,7 @@ from bathyplan.planners.registry import MAP_PLANNERS, PLANNERS
 from bathyplan.world.scenarios import load_scenario
 
 INCOMPLETE = ".incomplete"
+MARKER = ".bathyplan-campaign"
 
 
 @dataclass(frozen=True)
@@ -62,27 +75,52 @@ def campaign_runs(scenarios: Sequence[str], planners: Sequence[str], seeds: int
                           f"{', '.join(PLANNERS)}")
     if seeds < 1:
         raise ConfigError("--seeds must be at least 1")
-    return [RunSpec(s, p, k) for s in scenarios for p in planners for k in range(seeds)]
+    return [RunSpec(s, p, k) for k in range(seeds) for s in scenarios for p in planners]
 
 
-def run_one(spec: RunSpec, root: Path, config: RunConfig) -> dict[str, Any]:
-    """Run one survey into a temporary folder and move it into place when complete."""
+def run_settings(spec: RunSpec, config: RunConfig) -> RunConfig:
+    """The resolved settings of one run: the campaign's, with the run's seed."""
+    return config.replace("survey", seed=spec.seed)
+
+
+def finished_fingerprint(folder: Path) -> str | None:
+    """The settings fingerprint of a finished run folder (``""`` if it has none, ``None`` if the
+    folder is not a finished run)."""
+    path = folder / "summary.json"
+    if not path.is_file():
+        return None
+    try:
+        return str(json.loads(path.read_text()).get("settings_sha256", ""))
+    except (OSError, ValueError, AttributeError):
+        return ""
+
+
+def run_one(spec: RunSpec, root: Path, config: RunConfig, redo: bool = False
+            ) -> dict[str, Any]:
+    """Run one survey into a temporary folder and move it into place when complete.
+
+    Args:
+        config: the run's resolved settings (:func:`run_settings`).
+        redo: replace a finished run made with other settings (else it is skipped).
+    """
     import torch
 
-    from bathyplan.survey.runner import run_to_folder
+    from bathyplan.survey.folders import replace_folder
+    from bathyplan.survey.runner import run_to_folder, settings_fingerprint
 
     final = root / spec.relative
-    if (final / "summary.json").is_file():
+    found = finished_fingerprint(final)
+    wanted = settings_fingerprint(spec.scenario, spec.planner, config)
+    if found is not None and (found == wanted or not redo):
         return {"run": spec.label, "status": "skipped"}
     torch.set_num_threads(1)  # one worker per core: more threads would oversubscribe
     staging = root / INCOMPLETE / f"{spec.label.replace('/', '__')}-{uuid.uuid4().hex[:8]}"
     started = time.perf_counter()
     try:
         scenario = load_scenario(spec.scenario, seed=spec.seed)
-        run_config = config.replace("survey", seed=spec.seed)
-        info = run_to_folder(scenario, spec.planner, run_config, staging, figures=False)
+        info = run_to_folder(scenario, spec.planner, config, staging, figures=False)
         final.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(staging, final)  # atomic on one file system: never a half-written run
+        replace_folder(staging, final)  # renames only: never a half-written run in place
         return {"run": spec.label, "status": "done", "wall_s": time.perf_counter() - started,
                 "rmse_final_m": info.get("rmse_final_m")}
     except Exception as exc:
@@ -95,9 +133,74 @@ def run_one(spec: RunSpec, root: Path, config: RunConfig) -> dict[str, Any]:
         return record
 
 
+def _die_with_parent(parent: int) -> None:
+    """Worker initialiser: exit as soon as the campaign's main process is gone (a SIGKILL of
+    the main process alone would otherwise leave workers that later move runs into place)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, daemon=True, name="die-with-parent").start()
+
+
+def prepare_folder(root: Path) -> None:
+    """Create or reopen a campaign folder and delete the leftovers of its killed runs.
+
+    Raises:
+        ConfigError: ``root`` is a file, cannot be created, or is a non-empty folder that no
+            campaign created.
+    """
+    if root.exists() and not root.is_dir():
+        raise ConfigError(f"campaign --out {root} exists and is not a folder")
+    if root.is_dir() and any(root.iterdir()) and not (root / MARKER).is_file():
+        raise ConfigError(f"campaign --out {root} is not empty and is not a campaign folder")
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        (root / MARKER).write_text("bathyplan campaign folder\n")
+    except OSError as exc:
+        raise ConfigError(f"cannot create the campaign folder {root}: "
+                          f"{exc.strerror or exc}") from None
+    shutil.rmtree(root / INCOMPLETE, ignore_errors=True)  # leftovers of killed runs
+    for record in (root / "failed").glob("*.json"):  # failures are retried
+        record.unlink()
+
+
+def settings_conflicts(jobs: Sequence[tuple[RunSpec, RunConfig]], root: Path
+                       ) -> list[tuple[RunSpec, str]]:
+    """Finished runs whose settings differ from the ones asked for, with the difference."""
+    from bathyplan.survey.runner import settings_fingerprint
+
+    conflicts = []
+    for spec, config in jobs:
+        found = finished_fingerprint(root / spec.relative)
+        if found is None or found == settings_fingerprint(spec.scenario, spec.planner, config):
+            continue
+        conflicts.append((spec, _difference(root / spec.relative / "config.toml", config)))
+    return conflicts
+
+
+def _difference(stored: Path, config: RunConfig) -> str:
+    """The first few settings that differ between a run's ``config.toml`` and ``config``."""
+    try:
+        old = tomllib.loads(stored.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return "its config.toml cannot be read"
+    changes = []
+    for section, values in config.to_dict().items():
+        before = old.get(section, {})
+        for key in sorted(set(values) | set(before)):
+            if before.get(key) != values.get(key):
+                changes.append(f"{section}.{key} {before.get(key, 'unset')} -> "
+                               f"{values.get(key, 'unset')}")
+    return ", ".join(changes[:3]) or "made by an older bathyplan (no settings fingerprint)"
+
+
 def run_campaign(
     specs: Sequence[RunSpec], root: Path, config: RunConfig, workers: int | None = None,
     progress: bool = True, backend: str = "local", address: str | None = None,
+    force: bool = False,
 ) -> list[dict[str, Any]]:
     """Run (or resume) a campaign; returns one status record per run.
 
@@ -107,15 +210,24 @@ def run_campaign(
     Args:
         backend: ``local`` (process pool) or ``ray``.
         address: Ray cluster address (``ray`` backend); default start a local instance.
+        force: redo finished runs made with other settings (else they are refused).
+
+    Raises:
+        ConfigError: finished runs differ in their settings (without ``force``), or the folder
+            is not a campaign folder.
     """
     if backend not in ("local", "ray"):
         raise ConfigError(f"unknown backend {backend!r}; choose local or ray")
-    root.mkdir(parents=True, exist_ok=True)
-    shutil.rmtree(root / INCOMPLETE, ignore_errors=True)  # leftovers of killed runs
-    shutil.rmtree(root / "failed", ignore_errors=True)  # failures are retried
     budgets = _budgets(specs, config)
-    jobs = [(spec, budgets.get(spec.scenario, config) if spec.planner in MAP_PLANNERS
-             else config) for spec in specs]
+    jobs = [(spec, run_settings(spec, budgets.get(spec.scenario, config)
+                                if spec.planner in MAP_PLANNERS else config)) for spec in specs]
+    conflicts = settings_conflicts(jobs, root) if root.is_dir() else []
+    if conflicts and not force:
+        spec, difference = conflicts[0]
+        raise ConfigError(
+            f"campaign {root}: {len(conflicts)} finished run(s) were made with other settings "
+            f"({spec.label}: {difference}); give --force to redo them, or another --out")
+    prepare_folder(root)
     workers = workers or os.cpu_count() or 1
     bar = tqdm(total=len(specs), unit="run", disable=not progress, desc="campaign")
     counts = {"done": 0, "skipped": 0, "failed": 0}
@@ -135,9 +247,9 @@ def run_campaign(
 
     try:
         if backend == "ray":
-            _run_on_ray(jobs, root, workers, address, record)
+            _run_on_ray(jobs, root, workers, address, record, force)
         else:
-            _run_on_pool(jobs, root, workers, record)
+            _run_on_pool(jobs, root, workers, record, force)
     finally:
         bar.close()
     (root / "campaign.json").write_text(json.dumps(
@@ -145,21 +257,32 @@ def run_campaign(
     return results
 
 
-def _run_on_pool(jobs, root: Path, workers: int, record) -> None:
+def _run_on_pool(jobs, root: Path, workers: int, record, force: bool) -> None:
     pending = list(jobs)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         running = {}
-        while pending or running:
-            while pending and len(running) < workers:
-                spec, run_config = pending.pop(0)
-                running[pool.submit(run_one, spec, root, run_config)] = spec
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                running.pop(future)
-                record(future.result(), len(running))
+        try:
+            while pending or running:
+                while pending and len(running) < workers:
+                    spec, run_config = pending.pop(0)
+                    running[pool.submit(run_one, spec, root, run_config, force)] = spec
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    running.pop(future)
+                    record(future.result(), len(running))
+        except KeyboardInterrupt:
+            # Stop the runs in flight now rather than let them finish: the executor has no
+            # public way to, so its worker processes are killed. Their staging folders are
+            # deleted when the campaign is resumed.
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.kill()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
 
 
-def _run_on_ray(jobs, root: Path, workers: int, address: str | None, record) -> None:
+def _run_on_ray(jobs, root: Path, workers: int, address: str | None, record, force: bool
+                ) -> None:
     try:
         import ray
     except ImportError:
@@ -172,7 +295,7 @@ def _run_on_ray(jobs, root: Path, workers: int, address: str | None, record) -> 
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(run_one)
-        refs = [remote.remote(spec, root, run_config) for spec, run_config in jobs]
+        refs = [remote.remote(spec, root, run_config, force) for spec, run_config in jobs]
         while refs:
             done, refs = ray.wait(refs, num_returns=1)
             record(ray.get(done[0]), len(refs))

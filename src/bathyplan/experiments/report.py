@@ -40,13 +40,44 @@ def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
         if not (folder / "metrics.csv").is_file():
             continue
         scenario, planner = folder.parent.parent.name, folder.parent.name
-        plans = [json.loads(line) for line in (folder / "plans.jsonl").read_text().splitlines()]
         runs.setdefault((scenario, planner), []).append({
             "seed": folder.name, "metrics": read_metrics(folder / "metrics.csv"),
-            "summary": json.loads(summary_path.read_text()), "plans": plans})
+            "summary": _read_json(summary_path), "plans": read_plans(folder / "plans.jsonl")})
     if not runs:
         raise DataError(f"{root} holds no finished runs with metrics")
     return runs
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not a readable summary ({exc})") from None
+    if not isinstance(value, dict) or not isinstance(value.get("distance_m"), int | float):
+        raise DataError(f"{path}: not a bathyplan run summary")
+    return value
+
+
+def read_plans(path: Path) -> list[dict]:
+    """A run's plan records (one JSON object per line).
+
+    Raises:
+        DataError: the file is missing or a line is not a JSON object.
+    """
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read the plans ({exc})") from None
+    plans = []
+    for number, line in enumerate(lines, 1):
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            record = None
+        if not isinstance(record, dict):
+            raise DataError(f"{path}, line {number}: not a plan record")
+        plans.append(record)
+    return plans
 
 
 def distance_to_finish(metrics: dict[str, np.ndarray], threshold: float) -> float:
@@ -229,7 +260,9 @@ def write_report(root: Path) -> Path:
         keys = sorted({k for row in rows for k in row}, key=lambda k: (k.startswith("plans_"), k))
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
-        writer.writerows(rows)
+        # A quantity that has no value (a planner that never reached the level) is left empty.
+        writer.writerows({k: "" if isinstance(v, float) and not np.isfinite(v) else v
+                          for k, v in row.items()} for row in rows)
     lines = [f"# Campaign report: {root}", ""]
     for scenario in sorted({s for s, _ in runs}):
         figure = root / f"figure3_{scenario}.png"

@@ -58,6 +58,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
+import pickle
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,7 +69,7 @@ import numpy as np
 import torch
 from linear_operator.utils.errors import NotPSDError
 
-from bathyplan.errors import ConfigError
+from bathyplan.errors import ConfigError, DataError
 from bathyplan.map.posterior import SparsePosterior, matern52
 from bathyplan.world.area import SurveyArea
 
@@ -94,13 +95,18 @@ class MapConfig:
         max_lengthscale_fraction: upper bound of the lengthscale as a share of the area's
             shorter side (at least 1.25 inducing spacings).
         min_noise_std: lower bound of the likelihood's noise standard deviation, m.
-        learn_inducing: learn the inducing points' locations (projected back into the area after
-            each step) instead of keeping the regular layout.
+        learn_inducing: learn the inducing points' locations (projected back after each step)
+            instead of keeping the regular layout.
+        inducing_travel: how far a learned inducing point may move from its place in the regular
+            layout, in layout cells per axis (0.5: it stays inside its own cell; ``inf``: anywhere
+            in the area's bounding box).
         inducing_margin: learned inducing points are kept inside the area's bounding box grown by this,
             m (at most a swath width).
         depth_margin: beams deeper or shallower than the ground truth's range by more than this
             are rejected, m.
         jitter_retry: Cholesky jitter of the retry after a failure.
+        independent_cell: if positive, the ELBO counts beams as independent only once per cell
+            of this size, m: ``num_data`` is the number of such cells that hold a beam.
         average_decay: decay of the parameters' moving average that predictions use (0: the
             last iterate).
         device: torch device (``cpu``, ``cuda``, ...).
@@ -120,10 +126,12 @@ class MapConfig:
     max_lengthscale_fraction: float = 0.125
     min_noise_std: float = 0.01
     learn_inducing: bool = True
+    inducing_travel: float = 0.5
     inducing_margin: float = 0.0
     depth_margin: float = 10.0
     jitter_retry: float = 1e-3
     average_decay: float = 0.98
+    independent_cell: float = 1.0
     device: str = "cpu"
     dtype: str = "float32"
     prediction_batch: int = 65_536
@@ -140,6 +148,8 @@ class MapConfig:
                 raise ConfigError(f"MapConfig.{name} must be positive, got {value!r}")
         if not (isinstance(self.average_decay, int | float) and 0.0 <= self.average_decay < 1.0):
             raise ConfigError("MapConfig.average_decay must be in [0, 1)")
+        if not (isinstance(self.inducing_travel, int | float) and self.inducing_travel >= 0):
+            raise ConfigError("MapConfig.inducing_travel must be non-negative (inf allowed)")
         if not (math.isfinite(self.inducing_margin) and self.inducing_margin >= 0):
             raise ConfigError("MapConfig.inducing_margin must be non-negative")
         if not (math.isfinite(self.steps_per_second) and self.steps_per_second >= 0):
@@ -147,9 +157,14 @@ class MapConfig:
         if self.dtype not in ("float32", "float64"):
             raise ConfigError(f"MapConfig.dtype must be float32 or float64, got {self.dtype!r}")
         try:
-            torch.device(self.device)
+            device = torch.device(self.device)
         except RuntimeError:
             raise ConfigError(f"unknown torch device {self.device!r}") from None
+        if device.type == "cuda" and not torch.cuda.is_available():
+            raise ConfigError(f"device {self.device!r}: this PyTorch has no CUDA device "
+                              f"(torch {torch.__version__}); use cpu")
+        if device.type == "mps" and not torch.backends.mps.is_available():
+            raise ConfigError(f"device {self.device!r}: no Apple MPS device here; use cpu")
 
 
 @dataclass(frozen=True)
@@ -281,16 +296,16 @@ class OnlineMap:
         self.depth_range = depth_range
         self.prior = prior or DepthPrior.from_range(*depth_range)
         self._rng = np.random.default_rng(seed)
-        margin = cfg.inducing_margin / self.scale
         extent = np.array([x1 - x0, y1 - y0]) / self.scale
-        self._inducing_box = (torch.as_tensor(-margin, dtype=self.dtype),
-                              torch.as_tensor(extent + margin, dtype=self.dtype))
         spacing = math.sqrt((x1 - x0) * (y1 - y0) / cfg.num_inducing)
         longest = cfg.max_lengthscale_fraction * min(x1 - x0, y1 - y0)
         self.lengthscale_bounds_m = (spacing, max(longest, 1.25 * spacing))
 
-        layout = _grid_layout(cfg.num_inducing, x1 - x0, y1 - y0)
+        layout, cell = _grid_layout(cfg.num_inducing, x1 - x0, y1 - y0)
         inducing = torch.as_tensor(layout * extent, dtype=self.dtype)
+        self._inducing_box = _inducing_box(layout * extent, cell * extent, extent,
+                                           cfg.inducing_travel, cfg.inducing_margin / self.scale,
+                                           self.dtype)
         low, high = (b / self.scale for b in self.lengthscale_bounds_m)
         # GPyTorch initialises the variational mean from torch's global generator: seed a fork.
         with torch.random.fork_rng():
@@ -320,6 +335,10 @@ class OnlineMap:
         self._z = np.empty(0, np.float32)  # standardised later; raw elevations here
         self._omega = np.empty((0, 3), np.float32)
         self._size = 0
+        self._occupied: np.ndarray | None = None
+        if cfg.independent_cell > 0:
+            shape = np.ceil(np.array([y1 - y0, x1 - x0]) / cfg.independent_cell).astype(int) + 1
+            self._occupied = np.zeros(shape, bool)
         self.steps = 0
         self.events = {"rejected_beams": 0, "cholesky_retries": 0, "restored_states": 0,
                        "nonfinite_losses": 0}
@@ -354,6 +373,11 @@ class OnlineMap:
         if self.first_beams_mean is None:
             self.first_beams_mean = float(z[ok].mean())
         xy = (np.stack([x[ok], y[ok]], 1) - self.origin) / self.scale
+        if self._occupied is not None:
+            cell = self.config.independent_cell / self.scale
+            rows, cols = (np.clip((xy[:, k] / cell).astype(int), 0, self._occupied.shape[1 - k] - 1)
+                          for k in (1, 0))
+            self._occupied[rows, cols] = True
         self._append(xy.astype(np.float32), z[ok].astype(np.float32),
                      (omega[ok] / self.scale**2).astype(np.float32))
         return n
@@ -386,7 +410,8 @@ class OnlineMap:
                 torch.as_tensor(z, dtype=self.dtype, device=self.device))
 
     def _loss(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        self.mll.num_data = self._size
+        self.mll.num_data = (self._size if self._occupied is None
+                             else max(1, int(self._occupied.sum())))
         return -self.mll(self.model(x), z)
 
     def train(self, steps: int) -> int:
@@ -485,7 +510,7 @@ class OnlineMap:
                     params[name].copy_(value)
 
     def _project_inducing(self) -> None:
-        """Put every inducing point back inside the area's (grown) bounding box."""
+        """Put every inducing point back inside its box (its layout cell, or the area's box)."""
         if not self.config.learn_inducing:
             return
         points = self.model.variational_strategy.inducing_points
@@ -628,16 +653,26 @@ class OnlineMap:
         torch.save(self.state_dict(), path)
 
     def load(self, path: str | Path) -> None:
-        """Restore a state written by :meth:`save` (same area and configuration)."""
-        state = torch.load(path, map_location=self.device, weights_only=True)
-        self.model.load_state_dict(state["model"])
-        self.likelihood.load_state_dict(state["likelihood"])
-        self.origin = np.asarray(state["origin"], dtype=np.float64)
-        self.scale = float(state["scale"])
-        self.output_mean = state["output_mean"]
-        self.output_scale = float(state["output_scale"])
-        self.first_beams_mean = state.get("first_beams_mean")
-        self.steps = int(state["steps"])
+        """Restore a state written by :meth:`save` (same area and configuration).
+
+        Raises:
+            DataError: the file is missing, truncated, or not such a state.
+        """
+        try:
+            state = torch.load(path, map_location=self.device, weights_only=True)
+            self.model.load_state_dict(state["model"])
+            self.likelihood.load_state_dict(state["likelihood"])
+            self.origin = np.asarray(state["origin"], dtype=np.float64)
+            self.scale = float(state["scale"])
+            self.output_mean = float(state["output_mean"])
+            self.output_scale = float(state["output_scale"])
+            self.first_beams_mean = state.get("first_beams_mean")
+            self.steps = int(state["steps"])
+        except (OSError, EOFError, RuntimeError, KeyError, TypeError, ValueError,
+                pickle.UnpicklingError) as exc:
+            # torch.load raises all of these for truncated, foreign or mismatched files.
+            raise DataError(f"{path}: not a map state of this area and configuration "
+                            f"({type(exc).__name__})") from None
         self.reset_average()
         if "average" in state:  # the exact average, so that predictions match bit for bit
             self._average = {k: v.to(self.device, self.dtype) for k, v in state["average"].items()}
@@ -665,18 +700,33 @@ def _cholesky(covariance: torch.Tensor) -> torch.Tensor:
     raise NotPSDError("the averaged variational covariance is not positive definite")
 
 
-def _grid_layout(count: int, width: float, height: float) -> np.ndarray:
+def _grid_layout(count: int, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
     """``count`` points on a regular grid over the unit box scaled to ``width x height``.
 
-    Returns (count, 2) points in [0, 1]^2 (cell centres of an nx x ny grid of the box's aspect;
-    the few surplus cells of the grid are dropped evenly).
+    Returns:
+        (count, 2) points in [0, 1]^2 (cell centres of an nx x ny grid of the box's aspect; the
+        few surplus cells of the grid are dropped evenly), and the (2,) cell size in the same
+        units.
     """
     nx = max(1, round(math.sqrt(count * width / height)))
     ny = max(1, math.ceil(count / nx))
     gx, gy = np.meshgrid((np.arange(nx) + 0.5) / nx, (np.arange(ny) + 0.5) / ny)
     points = np.column_stack([gx.ravel(), gy.ravel()])
     keep = np.round(np.linspace(0, len(points) - 1, count)).astype(int)
-    return points[keep]
+    return points[keep], np.array([1.0 / nx, 1.0 / ny])
+
+
+def _inducing_box(home: np.ndarray, cell: np.ndarray, extent: np.ndarray, travel: float,
+                  margin: float, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-point (m, 2) lower and upper bounds of the learned inducing points (normalised
+    units): ``travel`` cells around each point's home, inside the area's box grown by ``margin``.
+    """
+    reach = travel * cell if math.isfinite(travel) else np.full(2, np.inf)
+    low, high = home - reach, home + reach
+    # Cells on the box's edge may reach out by the margin.
+    low = np.where(low <= 1e-9, -margin, low)
+    high = np.where(high >= extent - 1e-9, extent + margin, high)
+    return torch.as_tensor(low, dtype=dtype), torch.as_tensor(high, dtype=dtype)
 
 
 def _grow(array: np.ndarray, capacity: int, size: int) -> np.ndarray:

@@ -18,6 +18,7 @@ import shapely
 from shapely.geometry import LineString
 
 from bathyplan.config import LawnmowerConfig, VehicleConfig
+from bathyplan.errors import ConfigError
 from bathyplan.planners.base import Plan, PlanningContext
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.bathymetry import Bathymetry
@@ -32,7 +33,7 @@ def line_spacing(
     shallowest = float(np.nanmax(bathymetry.elevation[area.cell_mask(bathymetry)]))
     altitude = -vehicle_depth - shallowest
     if altitude <= 0:
-        raise ValueError(f"the seabed at {shallowest:.1f} m reaches the vehicle's depth")
+        raise ConfigError(f"the seabed at {shallowest:.1f} m reaches the vehicle's depth")
     return (1.0 - overlap) * swath_factor * altitude
 
 

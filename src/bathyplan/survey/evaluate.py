@@ -28,14 +28,24 @@ def load_run_scenario(run_dir: Path) -> tuple[Scenario, RunConfig]:
     path = run_dir / "config.toml"
     if not path.is_file():
         raise DataError(f"{run_dir} is not a run folder (no config.toml)")
-    data = tomllib.loads(path.read_text())
-    config = RunConfig.from_dict(data)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise DataError(f"{path}: not a readable run configuration ({exc})") from None
+    try:
+        config = RunConfig.from_dict(data)
+    except ConfigError as exc:
+        raise DataError(f"{path}: {exc}") from None
     table = data.get("scenario", {})
     name = table.get("name")
     if name in NAMED_SCENARIOS:
         return load_scenario(name, seed=config.survey.seed), config
-    area = SurveyArea(tuple(tuple(map(float, p)) for p in table["polygon"]))
-    return user_scenario(table["source"], area, name=name), config
+    try:
+        area = SurveyArea(tuple((float(x), float(y)) for x, y in table["polygon"]))
+        source = str(table["source"])
+    except (KeyError, TypeError, ValueError):
+        raise DataError(f"{path}: the [scenario] table has no valid polygon and source") from None
+    return user_scenario(source, area, name=name), config
 
 
 def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | None = None) -> Path:

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from bathyplan.config import MetricsConfig
+from bathyplan.errors import DataError
 from bathyplan.map.svgp import DepthPrior, MapConfig, OnlineMap
 from bathyplan.survey.loop import ChunkEvent
 from bathyplan.world.scenarios import Scenario
@@ -240,8 +241,17 @@ def write_metrics(table: np.ndarray, path: Path) -> None:
 
 
 def read_metrics(path: Path) -> dict[str, np.ndarray]:
-    """Read ``metrics.csv`` into columns (by the names in its header)."""
-    with path.open() as fh:
-        names = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """Read ``metrics.csv`` into columns (by the names in its header).
+
+    Raises:
+        DataError: the file is missing or not a table of numbers under a header.
+    """
+    try:
+        with path.open() as fh:
+            names = fh.readline().strip().split(",")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable metrics table ({exc})") from None
+    if data.shape[1] != len(names) or "distance_m" not in names or "rmse_m" not in names:
+        raise DataError(f"{path}: not a bathyplan metrics table")
     return {name: data[:, k] for k, name in enumerate(names)}

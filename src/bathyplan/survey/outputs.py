@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -93,12 +94,28 @@ def write_run(
             for record in result.plans:
                 fh.write(json.dumps(record) + "\n")
     info = {**summary(result, scenario, planner), **(extra or {})}
-    (out / "summary.json").write_text(json.dumps(info, indent=2) + "\n")
     if figure:
         from bathyplan.survey.figures import survey_figure
 
         survey_figure(result, scenario, planner, out / "survey.png")
+    # Last: a folder with a summary is a complete run.
+    (out / "summary.json").write_text(
+        json.dumps(finite_or_null(info), indent=2, allow_nan=False) + "\n")
     return info
+
+
+def finite_or_null(value: Any) -> Any:
+    """``value`` with every NaN or infinite float, however deeply nested, replaced by ``None``
+    (JSON has no NaN; ``null`` says "no value" to every reader)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_or_null(v) for v in value]
+    if isinstance(value, np.generic):
+        return finite_or_null(value.item())
+    return value
 
 
 def map_window(scenario: Scenario, margin: float = 0.0) -> tuple[slice, slice]:

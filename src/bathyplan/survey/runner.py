@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
@@ -9,6 +11,7 @@ from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.planners.lawnmower import LawnmowerPlanner
 from bathyplan.planners.registry import MAP_PLANNERS, make_planner
+from bathyplan.survey.checks import check_geometry, check_size
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
 from bathyplan.survey.outputs import write_map_products, write_run
@@ -22,11 +25,40 @@ def scenario_record(scenario: Scenario) -> dict[str, Any]:
             "start": [scenario.start.x, scenario.start.y, scenario.start.yaw]}
 
 
+def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfig) -> str:
+    """sha256 of what decides a run's result: the scenario's name, the planner and every
+    resolved setting (seed and budget included). Stored in ``summary.json``; campaigns compare
+    it to know whether a finished run was made with the settings asked for now."""
+    settings = {"scenario": scenario_name, "planner": planner_name, **config.to_dict()}
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def default_budget(scenario: Scenario, config: RunConfig) -> float:
     """The lawn-mower's total length on this scenario: the comparison budget (SPEC §4)."""
     lawnmower = LawnmowerPlanner(scenario.bathymetry, scenario.area, config.vehicle,
                                  config.sonar.swath_factor, config.lawnmower)
     return round(lawnmower.pattern_length(scenario.start), 1)
+
+
+def checked_config(scenario: Scenario, planner_name: str, config: RunConfig, with_map: bool
+                   ) -> RunConfig:
+    """The run's configuration after its physical checks, with the budget resolved: map-based
+    planners without one get the lawn-mower's length.
+
+    Raises:
+        ConfigError: the run makes no physical sense or would not fit (see
+            :mod:`bathyplan.survey.checks`).
+    """
+    check_geometry(scenario, config)
+    if planner_name in MAP_PLANNERS:
+        if not with_map:
+            raise ConfigError(f"planner {planner_name!r} plans on the map; drop --no-map")
+        if config.survey.budget is None:
+            config = config.replace("survey", budget=default_budget(scenario, config))
+    distance = config.survey.budget or default_budget(scenario, config)
+    check_size(config, distance, with_map)
+    return config
 
 
 def run_to_folder(
@@ -38,20 +70,16 @@ def run_to_folder(
     progress: bool = False,
     figures: bool = True,
 ) -> dict[str, Any]:
-    """Run one survey and write everything to ``out``; returns the summary.
+    """Run one survey and write everything to ``out`` (a fresh folder: callers stage it, see
+    :mod:`bathyplan.survey.folders`); returns the summary.
 
     Map-based planners without a budget get the lawn-mower's length as their budget.
     With ``with_map`` the SVGP-UI map trains online; the folder then also holds ``metrics.csv``,
     ``map.tif`` / ``map.npz``, ``map_final.pt``, ``checkpoints/`` and the map figures.
     """
-    if planner_name in MAP_PLANNERS:
-        if not with_map:
-            raise ConfigError(f"planner {planner_name!r} plans on the map; drop --no-map")
-        if config.survey.budget is None:
-            config = config.replace("survey", budget=default_budget(scenario, config))
+    config = checked_config(scenario, planner_name, config, with_map)
     out.mkdir(parents=True, exist_ok=True)
     plan_log = out / "plans.jsonl"
-    plan_log.unlink(missing_ok=True)
     planner = make_planner(planner_name, scenario, config)
     mapper = None
     observers = []
@@ -68,14 +96,15 @@ def run_to_folder(
         map_snapshot=mapper.map.snapshot if mapper else None, plan_log=plan_log)
     resolved = {"scenario": scenario_record(scenario), "planner": {"name": planner_name},
                 **config.to_dict()}
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = {
+        "settings_sha256": settings_fingerprint(scenario.name, planner_name, config)}
     if mapper is not None:
         mapper.finish(result.distance, result.duration, result.coverage)
         write_metrics(mapper.table(), out / "metrics.csv")
         mapper.map.save(out / "map_final.pt")
         mean, std = write_map_products(mapper.map, scenario, out)
         rows = mapper.rows
-        extra = {
+        extra |= {
             "rmse0_m": round(rows[0].rmse_m, 6), "rmse_final_m": round(rows[-1].rmse_m, 6),
             "mean_sigma_final_m": round(rows[-1].mean_sigma_m, 6),
             "train_steps": mapper.map.steps, "map_events": dict(mapper.map.events),

@@ -125,6 +125,11 @@ def parse_area(text: str) -> SurveyArea:
             geom = shapely.from_wkt(body)
         except shapely.errors.ShapelyError as exc:
             raise AreaError(f"cannot parse area polygon {text!r}: {exc}") from None
+        if not isinstance(geom, shapely.Polygon):
+            raise AreaError(f"the area must be one POLYGON, got a {geom.geom_type}")
+        if len(geom.interiors):
+            raise AreaError("the area polygon has holes; holes are not supported (survey the "
+                            "parts as separate areas)")
         return SurveyArea(tuple(map(tuple, np.asarray(geom.exterior.coords)[:-1])))
     parts = [p.strip() for p in body.split(",") if p.strip()]
     try:

@@ -41,6 +41,10 @@ class GeoReference:
                 np.asarray(northing, np.float64) - self.origin_northing)
 
 
+MAX_ABS_ELEVATION = 12_000.0
+"""No seabed is deeper than 11 km nor land higher than 9 km: larger values are not elevations."""
+
+
 class Bathymetry:
     """A regular elevation grid (metres, positive up) with no-data cells as NaN.
 
@@ -67,9 +71,16 @@ class Bathymetry:
                             f"got shape {elevation.shape}")
         if not (np.isfinite(cell_size) and cell_size > 0):
             raise DataError(f"{name}: cell size must be positive, got {cell_size!r}")
-        elevation = np.where(np.isfinite(elevation), elevation, np.nan).astype(np.float32)
+        elevation = np.asarray(elevation, dtype=np.float64)
+        elevation = np.where(np.isfinite(elevation), elevation, np.nan)
         if not np.isfinite(elevation).any():
             raise DataError(f"{name}: the grid holds no valid elevation")
+        extreme = float(np.nanmax(np.abs(elevation)))
+        if extreme > MAX_ABS_ELEVATION:
+            raise DataError(f"{name}: an elevation of {extreme:.3g} m is beyond any seabed on "
+                            f"Earth (|z| <= {MAX_ABS_ELEVATION:.0f} m); is it a no-data value "
+                            f"the file does not declare, or not in metres?")
+        elevation = elevation.astype(np.float32)
         self.elevation = elevation
         self.cell_size = float(cell_size)
         self.georef = georef or GeoReference()

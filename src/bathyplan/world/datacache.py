@@ -1,15 +1,17 @@
 """The data cache that holds the real bathymetry of the named scenarios.
 
 The cache folder is ``$BATHYPLAN_DATA`` when set, else a per-user cache folder. A file missing from
-it is downloaded from its pinned public address and checked against its sha256; when that fails the
-error says how to obtain the file by hand.
+it is downloaded from its pinned public address (at most :data:`MAX_DOWNLOAD_BYTES`) and checked
+against its sha256; when that fails the error says how to obtain the file by hand. A file already in
+the cache is checked too, so a damaged or different file is never used: its hash is remembered in
+a ``NAME.sha256`` file beside it (with the file's size and modification time), where the cache is
+writable, so it is computed once.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import tempfile
 import urllib.request
 from dataclasses import dataclass
@@ -20,6 +22,7 @@ import platformdirs
 from bathyplan.errors import DataError
 
 ENV_VAR = "BATHYPLAN_DATA"
+MAX_DOWNLOAD_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -58,27 +61,55 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
-def fetch(data: DataFile, directory: Path | None = None, timeout: float = 60.0) -> Path:
-    """Path of ``data`` in the cache, downloading and verifying it first when it is missing.
+def cached_sha256(path: Path) -> str:
+    """sha256 of a cached file, remembered beside it while its size and modification time stay
+    the same (not remembered where the cache is read-only)."""
+    stat = path.stat()
+    stamp = f"{stat.st_size} {stat.st_mtime_ns}"
+    record = path.with_name(path.name + ".sha256")
+    try:
+        digest, _, kept = record.read_text().strip().partition(" ")
+        if kept == stamp and len(digest) == 64:
+            return digest
+    except OSError:
+        pass
+    digest = sha256_of(path)
+    try:
+        record.write_text(f"{digest} {stamp}\n")
+    except OSError:
+        pass  # a read-only cache: the hash is computed again next time
+    return digest
 
-    A file already in the cache is trusted (the cache may be read-only, as in CI); a downloaded
-    one is checked against the pinned sha256 before it is moved into place.
+
+def fetch(data: DataFile, directory: Path | None = None, timeout: float = 60.0) -> Path:
+    """Path of ``data`` in the cache, downloading it first when it is missing.
+
+    Either way the file is checked against the pinned sha256 before it is used.
 
     Raises:
-        DataError: the file is missing and could not be downloaded or failed its checksum.
+        DataError: the file in the cache differs from the pinned one, or it is missing and could
+            not be downloaded or failed its checksum.
     """
     directory = cache_dir() if directory is None else Path(directory)
     target = directory / data.name
-    if target.is_file():
-        return target
     how_to = (f"download {data.url} (sha256 {data.sha256}) into {directory}, "
               f"or set {ENV_VAR} to a folder that holds {data.name}")
+    if target.is_file():
+        try:
+            digest = cached_sha256(target)
+        except OSError as exc:
+            raise DataError(f"cannot read {target}: {exc.strerror or exc}") from None
+        if digest != data.sha256:
+            raise DataError(f"{target} has sha256 {digest}, not the pinned {data.sha256}: it is "
+                            f"damaged or another file; delete it to download it again, or "
+                            f"{how_to}")
+        return target
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=directory, suffix=".part", delete=False) as tmp:
             tmp_path = Path(tmp.name)
             with urllib.request.urlopen(data.url, timeout=timeout) as response:
-                shutil.copyfileobj(response, tmp)
+                _copy_limited(response, tmp, MAX_DOWNLOAD_BYTES)
     except (OSError, ValueError) as exc:
         if "tmp_path" in locals():
             tmp_path.unlink(missing_ok=True)
@@ -91,3 +122,12 @@ def fetch(data: DataFile, directory: Path | None = None, timeout: float = 60.0) 
                         f"{how_to}")
     tmp_path.replace(target)
     return target
+
+
+def _copy_limited(source, target, limit: int) -> None:
+    copied = 0
+    for block in iter(lambda: source.read(1 << 20), b""):
+        copied += len(block)
+        if copied > limit:
+            raise ValueError(f"the download is larger than {limit >> 20} MiB")
+        target.write(block)

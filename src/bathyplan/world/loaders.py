@@ -9,6 +9,7 @@ file into a :class:`~bathyplan.errors.DataError` with a one-line reason.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -324,7 +325,7 @@ def load_numpy(
             grid = np.load(path, allow_pickle=False)
     except DataError:
         raise
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise DataError(f"{path}: cannot read as NumPy data ({exc})") from None
     size = cell_size if cell_size is not None else meta.get("cell_size")
     if size is None:
