@@ -16,8 +16,9 @@ is not empty and not marked is refused, so the campaign only ever deletes what i
 watch their parent and exit when it dies, so killing the campaign's main process stops them.
 
 Backends: a local process pool (one worker per core by default, one torch thread per worker),
-or Ray (``ray.init()`` of a local instance, or ``address`` to join a running cluster); a seed gives
-the same results on both in the ``fixed`` clock mode.
+or Ray (a local instance, or ``address`` to join a running cluster: see
+:mod:`bathyplan.experiments.ray_backend`); a seed gives the same results on both in the ``fixed``
+clock mode.
 """
 
 from __future__ import annotations
@@ -247,7 +248,9 @@ def run_campaign(
 
     try:
         if backend == "ray":
-            _run_on_ray(jobs, root, workers, address, record, force)
+            from bathyplan.experiments.ray_backend import run_on_ray
+
+            run_on_ray(run_one, jobs, root, workers, address, record, force)
         else:
             _run_on_pool(jobs, root, workers, record, force)
     finally:
@@ -279,29 +282,6 @@ def _run_on_pool(jobs, root: Path, workers: int, record, force: bool) -> None:
                 process.kill()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
-
-
-def _run_on_ray(jobs, root: Path, workers: int, address: str | None, record, force: bool
-                ) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("the ray backend needs Ray: pip install 'bathyplan[ray]'") from None
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    try:
-        remote = ray.remote(num_cpus=1)(run_one)
-        refs = [remote.remote(spec, root, run_config, force) for spec, run_config in jobs]
-        while refs:
-            done, refs = ray.wait(refs, num_returns=1)
-            record(ray.get(done[0]), len(refs))
-    finally:
-        if started_here:
-            ray.shutdown()
 
 
 def _budgets(specs: Sequence[RunSpec], config: RunConfig) -> dict[str, RunConfig]:
