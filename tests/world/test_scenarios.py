@@ -6,7 +6,7 @@ from bathyplan.world.scenarios import NAMED_SCENARIOS, load_scenario
 
 
 @pytest.mark.parametrize(("name", "hectares"), [("sh2007-5ha", 5.0), ("sh2007-10ha", 10.0),
-                                                ("synthetic", 4.0)])
+                                                ("synthetic", 4.0), ("canyon", 4.0)])
 def test_named_scenarios(name, hectares, sh2007_path):
     scenario = load_scenario(name)
     assert scenario.area.size_m2 / 10_000 == pytest.approx(hectares)
@@ -27,7 +27,17 @@ def test_synthetic_seabed_has_its_features():
     assert load_scenario("synthetic", seed=1).bathymetry.elevation.tobytes() != bathy.elevation.tobytes()
 
 
+def test_canyon_is_steep_with_30_m_of_relief():
+    scenario = load_scenario("canyon")
+    mask = scenario.area.cell_mask(scenario.bathymetry)
+    z = scenario.bathymetry.elevation.astype(float)
+    gy, gx = np.gradient(z, scenario.bathymetry.cell_size)
+    slope = np.degrees(np.arctan(np.hypot(gx, gy)))[mask]
+    assert 25 < np.ptp(z[mask]) < 35
+    assert 10 < np.median(slope) < 20
+
+
 def test_unknown_scenario_lists_the_names():
     with pytest.raises(ConfigError, match="sh2007-5ha"):
         load_scenario("atlantis")
-    assert set(NAMED_SCENARIOS) == {"sh2007-5ha", "sh2007-10ha", "synthetic"}
+    assert set(NAMED_SCENARIOS) == {"sh2007-5ha", "sh2007-10ha", "synthetic", "canyon"}

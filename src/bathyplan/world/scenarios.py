@@ -5,7 +5,9 @@ Named scenarios (SPEC §1), in the local frame of their grid:
 - ``sh2007-5ha``: ``sh2007.bag`` (real, 0.5 m), area x [100, 300] y [300, 550] m, 5.0 ha;
 - ``sh2007-10ha``: the same grid, area x [110, 360] y [100, 500] m, 10.0 ha;
 - ``synthetic``: the procedural seabed of :mod:`bathyplan.world.synthetic`, area x [20, 220]
-  y [20, 220] m, 4.0 ha.
+  y [20, 220] m, 4.0 ha;
+- ``canyon``: the steep procedural seabed of the same module (a canyon, slopes of 10-20
+  degrees, 30 m of relief), the same area.
 
 Every scenario starts at the south-west corner of its area's bounding box (for a polygon, the
 vertex nearest it), heading along the long side.
@@ -24,7 +26,7 @@ from bathyplan.world import datacache
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.bathymetry import Bathymetry
 from bathyplan.world.loaders import load_bag, load_bathymetry
-from bathyplan.world.synthetic import synthetic_seabed
+from bathyplan.world.synthetic import canyon_seabed, synthetic_seabed
 from bathyplan.world.vehicle import Pose
 
 
@@ -68,7 +70,11 @@ NAMED_SCENARIOS: dict[str, _NamedScenario] = {
     "synthetic": _NamedScenario(
         "procedural seabed: slope, sand waves, channel, mounds, flat strip (offline)",
         (20.0, 220.0, 20.0, 220.0), None),
+    "canyon": _NamedScenario(
+        "procedural steep seabed: a meandering canyon, walls of 10-20 degrees, 30 m relief "
+        "(offline)", (20.0, 220.0, 20.0, 220.0), None),
 }
+_GENERATORS = {"synthetic": synthetic_seabed, "canyon": canyon_seabed}
 
 
 def default_start(area: SurveyArea) -> Pose:
@@ -85,7 +91,7 @@ def load_scenario(name: str, seed: int = 0, data_dir: Path | None = None) -> Sce
 
     Args:
         name: one of :data:`NAMED_SCENARIOS`.
-        seed: seed of the synthetic seabed (named real scenarios ignore it).
+        seed: seed of a procedural seabed (named real scenarios ignore it).
         data_dir: the data cache folder; default :func:`bathyplan.world.datacache.cache_dir`.
 
     Raises:
@@ -97,7 +103,7 @@ def load_scenario(name: str, seed: int = 0, data_dir: Path | None = None) -> Sce
                           f"{', '.join(NAMED_SCENARIOS)} (or give --bathymetry FILE --area ...)")
     spec = NAMED_SCENARIOS[name]
     if spec.data is None:
-        bathymetry, source = synthetic_seabed(seed), "synthetic"
+        bathymetry, source = _GENERATORS[name](seed), name
     else:
         path = datacache.fetch(spec.data, data_dir)
         bathymetry, source = load_bag(path), str(path)

@@ -53,3 +53,47 @@ def synthetic_seabed(
         z += rng.uniform(0.8, 1.8) * np.exp(-((xx - mx) ** 2 + (yy - my) ** 2) / (2 * radius**2))
     return Bathymetry(z.astype(np.float32), cell_size, GeoReference(0.0, 0.0, None),
                       name=f"synthetic-{seed}")
+
+
+def canyon_seabed(
+    seed: int = 0, width: float = 240.0, height: float = 240.0, cell_size: float = 0.5
+) -> Bathymetry:
+    """A steep procedural seabed: a meandering canyon with gullied walls.
+
+    Most of the area slopes at 10-20 degrees with about 30 m of relief (the walls), which is where
+    navigation error and uncertain inputs matter most and where a map's extrapolation is most
+    wrong; the gentle ``synthetic`` seabed cannot show either.
+
+    Args:
+        seed: seeds the meander's phase, the gullies and the boulders.
+        width, height: grid extent in m.
+        cell_size: cell edge in m.
+
+    Returns:
+        A grid with elevations between about -42 m and -10 m.
+    """
+    rng = np.random.default_rng(seed)
+    nx, ny = round(width / cell_size), round(height / cell_size)
+    x = (np.arange(nx) + 0.5) * cell_size
+    y = (np.arange(ny) + 0.5) * cell_size
+    xx, yy = np.meshgrid(x, y)
+
+    # The canyon runs south to north and meanders; its floor deepens to the north.
+    phase = rng.uniform(0, 2 * np.pi)
+    axis = 0.5 * width + 0.12 * width * np.sin(2 * np.pi * yy / (0.8 * height) + phase)
+    across = (xx - axis) / (0.3 * width)
+    floor = -38.0 - 3.0 * yy / height
+    z = -11.0 + (floor + 11.0) * np.exp(-(across**2))
+
+    # Gullies down the walls, strongest where the wall is steepest.
+    wall = np.abs(across) * np.exp(-(across**2))
+    gully_phase = rng.uniform(0, 2 * np.pi)
+    z += 2.5 * wall * np.cos(2 * np.pi * yy / 22.0 + 3.0 * across + gully_phase)
+
+    # Boulders on the floor and the rims.
+    for _ in range(12):
+        bx, by = rng.uniform(0.1, 0.9) * width, rng.uniform(0.1, 0.9) * height
+        radius = rng.uniform(2.0, 5.0)
+        z += rng.uniform(0.5, 2.0) * np.exp(-((xx - bx) ** 2 + (yy - by) ** 2) / (2 * radius**2))
+    return Bathymetry(z.astype(np.float32), cell_size, GeoReference(0.0, 0.0, None),
+                      name=f"canyon-{seed}")
