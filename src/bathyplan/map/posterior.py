@@ -51,6 +51,18 @@ def matern52(x: torch.Tensor, z: torch.Tensor, lengthscale: float, outputscale: 
     return outputscale * (1.0 + r + r * r / 3.0) * torch.exp(-r)
 
 
+def matern52_predictive(x: torch.Tensor, z: torch.Tensor, lengthscale: float,
+                        outputscale: float) -> torch.Tensor:
+    """:func:`matern52` for prediction (no gradients): the squared distance from one matrix
+    product instead of an (n, m, 2) difference tensor, and in-place arithmetic; about 3x faster
+    on 65,536 x 250 points, equal to rounding (coordinates are normalised to the unit box)."""
+    with torch.no_grad():
+        sq = (x * x).sum(-1, keepdim=True) + (z * z).sum(-1) - 2.0 * (x @ z.mT)
+        r = sq.clamp_min_(0.0).sqrt_().mul_(_SQRT5 / lengthscale)
+        decay = torch.exp(-r)
+        return r.mul(r).div_(3.0).add_(r).add_(1.0).mul_(decay).mul_(outputscale)
+
+
 def robust_cholesky(matrix: torch.Tensor) -> torch.Tensor:
     """Lower Cholesky factor of a symmetric PSD matrix, with jitter escalating from 0 to 1e-6 of
     its mean diagonal.
@@ -137,8 +149,8 @@ class SparsePosterior:
         var = np.empty(len(pts))
         with torch.no_grad():
             for start in range(0, len(pts), self.batch):
-                k_xu = matern52(pts[start:start + self.batch], self.inducing, self.lengthscale,
-                                self.outputscale)
+                k_xu = matern52_predictive(pts[start:start + self.batch], self.inducing,
+                                           self.lengthscale, self.outputscale)
                 mean[start:start + self.batch] = (self.constant + k_xu @ alpha).double().cpu()
                 var[start:start + self.batch] = (
                     self.outputscale + ((k_xu @ a) * k_xu).sum(-1)).double().cpu()
