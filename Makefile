@@ -35,6 +35,9 @@ test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/pytest -n 2 -q tests
 
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 

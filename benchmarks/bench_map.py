@@ -8,10 +8,12 @@
     sigma contrast (median sigma > 30 m from every beam over median sigma within 2 m, at a third
     of the survey), the least share of cells within 2 sigma over the checkpoints, and wall time
     over simulated time (target <= 0.05);
-(d) final RMSE with and without uncertain inputs trained on the same beams, at the default drift
-    and at 5x the default drift.
+(d) final RMSE with and without uncertain inputs trained on the same beams of a whole lawn-mower,
+    for each navigation profile (dvl-ins, dead-reckoning, usbl), on sh2007-5ha and on the steep
+    canyon, with the beams' input sigma beside the lengthscale.
 
     python benchmarks/bench_map.py [--quick] [--baseline-ref REF] [--scenarios A,B]
+        [--seabeds A,B] [--profiles P,Q] [--skip a,b,c]
 """
 
 from __future__ import annotations
@@ -90,12 +92,31 @@ def main() -> None:
     parser.add_argument("--baseline-ref", default=BASELINE_REF,
                         help="git commit whose map is the baseline of (c)")
     parser.add_argument("--scenarios", default="sh2007-5ha,sh2007-10ha", help="for (c)")
+    parser.add_argument("--seabeds", default="sh2007-5ha,canyon", help="for (d)")
+    parser.add_argument("--profiles", default="dvl-ins,dead-reckoning,usbl",
+                        help="navigation profiles for (d)")
+    parser.add_argument("--skip", default="", help="parts to skip, e.g. 'a,b,c'")
     args = parser.parse_args()
     scenario = load_scenario("sh2007-5ha")
     base = RunConfig()
     budget = base.replace("survey", budget=600.0)
     beams = _collect(scenario, budget)
 
+    skip = set(args.skip.split(","))
+    if args.quick:
+        skip.add("c")
+        args.offline_steps = min(args.offline_steps, 1000)
+    if "a" not in skip:
+        _part_a(scenario, beams)
+    if "b" not in skip:
+        _part_b(scenario, beams, args.quick)
+    if "c" not in skip:
+        _part_c(args)
+    if "d" not in skip:
+        _part_d(args, base)
+
+
+def _part_a(scenario, beams) -> None:
     print("(a) training step, M = 1024, 250 inducing points")
     for label, ui in (("uncertain inputs", True), ("deterministic (baseline)", False)):
         online = _trained(scenario, beams, MapConfig(uncertain_inputs=ui), 20)
@@ -106,6 +127,8 @@ def main() -> None:
             times.append((time.perf_counter() - t0) / 40 * 1e3)
         print(f"    {label:<26} {statistics.median(times):7.2f} ms/step (median of 5 x 40)")
 
+
+def _part_b(scenario, beams, quick: bool) -> None:
     print("(b) prediction of 10^6 points")
     online = _trained(scenario, beams, MapConfig(), 200)
     rng = np.random.default_rng(0)
@@ -114,7 +137,7 @@ def main() -> None:
     t0 = time.perf_counter()
     online.predict(px, py)
     ours = time.perf_counter() - t0
-    n_ref = 10**5 if args.quick else 10**6
+    n_ref = 10**5 if quick else 10**6
     t0 = time.perf_counter()
     for start in range(0, n_ref, 65_536):
         online.predict_gpytorch(px[start:start + 65_536][: n_ref - start],
@@ -123,36 +146,44 @@ def main() -> None:
     print(f"    ours {ours:6.2f} s; GPyTorch posterior (baseline) {reference:6.2f} s; "
           f"ratio {reference / ours:4.1f}x")
 
-    if not args.quick:
-        print(f"(c) whole lawn-mower surveys, this checkout against {args.baseline_ref} "
-              f"(one torch thread each)")
-        with tempfile.TemporaryDirectory() as tmp:
-            worktree = Path(tmp) / "baseline"
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(worktree),
-                            args.baseline_ref], check=True, capture_output=True)
-            try:
-                for name in args.scenarios.split(","):
-                    for label, src in (("baseline", worktree / "src"), ("now", ROOT / "src")):
-                        out = Path(tmp) / f"{label}-{name}"
-                        _survey(src, name, out)
-                        print(_survey_row(label, name, out), flush=True)
-            finally:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                                str(worktree)], check=False, capture_output=True)
 
-    print(f"(d) final RMSE on the same beams, {args.offline_steps} steps each")
-    evaluator = GroundTruthEvaluator(scenario, stride=2)
-    full = base.replace("survey", budget=None)
-    for factor in (1.0, 5.0):
-        config = full.replace("navigation", **vars(base.navigation.scaled(factor)))
-        beams = _collect(scenario, config)
-        rmse = {}
-        for ui in (True, False):
-            online = _trained(scenario, beams, MapConfig(uncertain_inputs=ui), args.offline_steps)
-            rmse[ui] = evaluator(online)["rmse_m"]
-        print(f"    drift x{factor:g}: uncertain inputs {rmse[True]:.4f} m, deterministic "
-              f"{rmse[False]:.4f} m (ratio {rmse[True] / rmse[False]:.3f})")
+def _part_c(args) -> None:
+    print(f"(c) whole lawn-mower surveys, this checkout against {args.baseline_ref} "
+          f"(one torch thread each)")
+    with tempfile.TemporaryDirectory() as tmp:
+        worktree = Path(tmp) / "baseline"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(worktree),
+                        args.baseline_ref], check=True, capture_output=True)
+        try:
+            for name in args.scenarios.split(","):
+                for label, src in (("baseline", worktree / "src"), ("now", ROOT / "src")):
+                    out = Path(tmp) / f"{label}-{name}"
+                    _survey(src, name, out)
+                    print(_survey_row(label, name, out), flush=True)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                            str(worktree)], check=False, capture_output=True)
 
+
+def _part_d(args, base) -> None:
+    print(f"(d) uncertain against deterministic inputs on the same beams (a full lawn-mower), "
+          f"{args.offline_steps} steps each, error against the ground truth at the true positions")
+    for seabed in args.seabeds.split(","):
+        world = load_scenario(seabed)
+        evaluator = GroundTruthEvaluator(world, stride=2)
+        for profile in args.profiles.split(","):
+            config = base.replace("survey", budget=None).replace("navigation", profile=profile)
+            beams = _collect(world, config)
+            rmse, lengthscale = {}, 0.0
+            for ui in (True, False):
+                online = _trained(world, beams, MapConfig(uncertain_inputs=ui), args.offline_steps)
+                rmse[ui] = evaluator(online)["rmse_m"]
+                lengthscale = online.lengthscale_m if ui else lengthscale
+            spread = np.sqrt(0.5 * (beams["omega_xx"] + beams["omega_yy"]))
+            print(f"    {seabed:<11} {profile:<15} uncertain {rmse[True]:.4f} m, deterministic "
+                  f"{rmse[False]:.4f} m, ratio {rmse[True] / rmse[False]:.3f} | input sigma "
+                  f"median {np.median(spread):.2f} m, 95th pct {np.percentile(spread, 95):.2f} m,"
+                  f" lengthscale {lengthscale:.1f} m", flush=True)
 
 if __name__ == "__main__":
     main()

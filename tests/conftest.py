@@ -40,5 +40,5 @@ def fast_config() -> RunConfig:
 @pytest.fixture
 def exact_config() -> RunConfig:
     """No drift and no range noise: beams fall exactly where the geometry says."""
-    return RunConfig(navigation=NavigationConfig(0.0, 0.0, 0.0, 0.0),
+    return RunConfig(navigation=NavigationConfig.none(),
                      sonar=SonarConfig(range_noise_std=0.0))

@@ -1,14 +1,15 @@
 """Configuration as dataclasses, readable from and writable to TOML.
 
-Every tunable number of the simulator and planners lives here with its default and unit. A TOML
-file holds one table per dataclass (``[vehicle]``, ``[sonar]``, ``[navigation]``, ``[survey]``,
-``[lawnmower]``); keys left out keep their defaults, unknown keys are refused.
+:class:`RunConfig` gathers every section of a run; each section's dataclass lives beside the code
+it configures (``world.sonar.SonarConfig``, ``world.navigation.NavigationConfig``,
+``map.svgp.MapConfig``, ``planners.settings.BOConfig``) or here when it belongs to the run as a
+whole (vehicle, survey loop, lawn-mower, metrics). A TOML file holds one table per section; keys
+left out keep their defaults; unknown tables and keys and values of the wrong type are refused.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -20,6 +21,9 @@ import tomli_w
 from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.settings import BOConfig
+from bathyplan.validation import require_non_negative, require_positive
+from bathyplan.world.navigation import NavigationConfig
+from bathyplan.world.sonar import SonarConfig
 
 MAX_SEED = 2**32 - 1
 """Seeds are 0 ... 2^32 - 1 (NumPy's and torch's generators take any of them)."""
@@ -59,20 +63,6 @@ def check_value_type(where: str, value: Any, expected: Any) -> None:
     raise ConfigError(f"{where} must be {names}, got {value!r}")
 
 
-def _require_positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ConfigError(f"{type(obj).__name__}.{name} must be positive, got {value!r}")
-
-
-def _require_non_negative(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-            raise ConfigError(f"{type(obj).__name__}.{name} must be non-negative, got {value!r}")
-
-
 @dataclass(frozen=True)
 class VehicleConfig:
     """AUV kinematics (the paper's Lolo).
@@ -88,67 +78,8 @@ class VehicleConfig:
     turning_radius: float = 10.0
 
     def __post_init__(self) -> None:
-        _require_positive(self, "speed", "turning_radius")
-        _require_non_negative(self, "depth")
-
-
-@dataclass(frozen=True)
-class SonarConfig:
-    """Multibeam echosounder.
-
-    Attributes:
-        n_beams: beams per ping, spread evenly over the fan.
-        fan_angle_deg: full across-track opening angle in degrees.
-        ping_rate: pings per second.
-        range_noise_std: 1-sigma range noise in m, added to the true slant range.
-    """
-
-    n_beams: int = 64
-    fan_angle_deg: float = 90.0
-    ping_rate: float = 20.0
-    range_noise_std: float = 0.05
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.n_beams, int) or self.n_beams < 1:
-            raise ConfigError(f"SonarConfig.n_beams must be a positive integer, got {self.n_beams!r}")
-        _require_positive(self, "fan_angle_deg", "ping_rate")
-        _require_non_negative(self, "range_noise_std")
-        if self.fan_angle_deg >= 180.0:
-            raise ConfigError("SonarConfig.fan_angle_deg must be below 180 degrees")
-
-    @property
-    def swath_factor(self) -> float:
-        """Swath width divided by altitude: 2 tan(fan / 2)."""
-        return 2.0 * math.tan(math.radians(self.fan_angle_deg) / 2.0)
-
-
-@dataclass(frozen=True)
-class NavigationConfig:
-    """Dead-reckoning drift of a DVL-aided INS (1-sigma values).
-
-    The defaults give a horizontal error of about 0.1 % of distance travelled.
-
-    Attributes:
-        initial_position_std: error of the initial position fix in m (per axis).
-        heading_bias_std: constant heading bias in rad (0.001 rad = 0.1 % lateral drift).
-        speed_scale_std: constant relative speed-scale error (0.001 = 0.1 % along-track drift).
-        velocity_noise_std: white velocity noise density in m/s/sqrt(Hz) (a random walk in position).
-    """
-
-    initial_position_std: float = 0.1
-    heading_bias_std: float = 0.001
-    speed_scale_std: float = 0.001
-    velocity_noise_std: float = 0.005
-
-    def __post_init__(self) -> None:
-        _require_non_negative(
-            self, "initial_position_std", "heading_bias_std", "speed_scale_std",
-            "velocity_noise_std",
-        )
-
-    def scaled(self, factor: float) -> NavigationConfig:
-        """The same drift model with every error scaled by ``factor``."""
-        return NavigationConfig(*(factor * getattr(self, f.name) for f in dataclasses.fields(self)))
+        require_positive(self, "speed", "turning_radius")
+        require_non_negative(self, "depth")
 
 
 @dataclass(frozen=True)
@@ -184,10 +115,10 @@ class SurveyConfig:
                 and 0 <= self.seed <= MAX_SEED):
             raise ConfigError(f"the seed must be an integer in 0 ... {MAX_SEED}, got {self.seed!r}")
         if self.budget is not None:
-            _require_positive(self, "budget")
-        _require_positive(self, "chunk_duration", "trajectory_rate")
-        _require_non_negative(self, "replan_distance", "fixed_plan_time")
-        _require_positive(self, "hardware_factor")
+            require_positive(self, "budget")
+        require_positive(self, "chunk_duration", "trajectory_rate")
+        require_non_negative(self, "replan_distance", "fixed_plan_time")
+        require_positive(self, "hardware_factor")
         if self.clock not in ("fixed", "wall"):
             raise ConfigError(f"SurveyConfig.clock must be 'fixed' or 'wall', got {self.clock!r}")
 
@@ -209,7 +140,7 @@ class LawnmowerConfig:
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    """Map evaluation during a survey (SPEC §5).
+    """Map evaluation during a survey (docs/design.md, "Scenarios and evaluation").
 
     Attributes:
         interval: distance between checkpoints of RMSE and coverage, m.
@@ -223,7 +154,7 @@ class MetricsConfig:
     save_checkpoints: bool = True
 
     def __post_init__(self) -> None:
-        _require_positive(self, "interval")
+        require_positive(self, "interval")
         if not isinstance(self.stride, int) or self.stride < 1:
             raise ConfigError(f"MetricsConfig.stride must be a positive integer, got {self.stride!r}")
 

@@ -127,8 +127,10 @@ def test_a_persistent_failure_restores_the_last_good_state(monkeypatch):
     online = _map()
     online.add_beams(*_beams(500))
     online.train(100)  # a good state is kept every 100 steps
-    x, y, _, _ = _beams(50, seed=2)
-    good = online.predict(x, y)[0]
+    good = {k: v.clone() for k, v in online.model.state_dict().items()}
+    with torch.no_grad():  # the iterate wanders off, as a diverging optimiser's would
+        for param in online.model.parameters():
+            param.add_(0.5)
 
     def broken(x, z):
         raise NotPSDError("injected")
@@ -136,7 +138,8 @@ def test_a_persistent_failure_restores_the_last_good_state(monkeypatch):
     monkeypatch.setattr(online, "_loss", broken)
     online.train(3)
     assert online.events["restored_states"] == 3
-    np.testing.assert_array_equal(online.predict(x, y)[0], good)
+    restored = online.model.state_dict()
+    assert all(torch.equal(restored[k], v) for k, v in good.items())
 
     monkeypatch.setattr(online, "_loss", lambda x, z: torch.tensor(math.nan))
     online.train(2)

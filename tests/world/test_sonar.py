@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from bathyplan.config import NavigationConfig, SonarConfig
 from bathyplan.world.bathymetry import Bathymetry
-from bathyplan.world.navigation import DriftSimulator, NavigationSample
-from bathyplan.world.sonar import BeamStore, Multibeam
+from bathyplan.world.navigation import DriftSimulator, NavigationConfig, NavigationSample
+from bathyplan.world.sonar import BeamStore, Multibeam, SonarConfig
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 
@@ -82,7 +81,7 @@ def test_omega_is_consistent_with_the_georeferencing_error():
     bathy = _plane(0.02, 0.01, -16.0)
     path = DubinsPath([Pose(20, 20, 0.4), Pose(150, 80, 1.2)], 10.0)
     poses = path.sample(np.arange(0.0, path.length, 0.4))
-    config = NavigationConfig(0.5, 0.01, 0.01, 0.05)  # large drift: the heading term matters
+    config = NavigationConfig(0.5, 0.01, 0.01, 0.05, profile="none")  # large drift: the heading term matters
     threshold = chi2.ppf(0.95, df=2)
     inside = []
     for seed in range(300):

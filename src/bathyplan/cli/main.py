@@ -14,7 +14,7 @@ from typing import Any, NoReturn
 
 from bathyplan.config import RunConfig, check_value_type, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
-from bathyplan.planners.registry import PLANNERS
+from bathyplan.planners.registry import available_planners
 from bathyplan.world.area import SurveyArea, parse_area
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--cell-size", type=float, help="grid cell size for point clouds and arrays")
     where.add_argument("--depth-positive-down", action="store_true",
                        help="the file holds depths (positive down), not elevations")
-    survey.add_argument("--planner", help=f"one of: {', '.join(PLANNERS)} (default lawnmower)")
+    survey.add_argument("--planner", help="lawnmower (default), myopic, nonmyopic, or a plug-in's")
     survey.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
     survey.add_argument("--budget", type=float, help="distance budget, m (default: lawnmower pattern length)")
     survey.add_argument("--out", type=Path, required=True,
@@ -166,8 +166,8 @@ def cmd_survey(args: argparse.Namespace) -> int:
     config = _resolve_config(args, file_data)
     scenario = _resolve_scenario(args, file_data.get("scenario", {}), config.survey.seed)
     planner_name = args.planner or file_data.get("planner", {}).get("name", "lawnmower")
-    if planner_name not in PLANNERS:
-        make_planner(planner_name, scenario, config)  # its one-line error names the choices
+    if not isinstance(planner_name, str) or planner_name not in available_planners():
+        make_planner(str(planner_name), scenario, config)  # its one-line error names the choices
     checked_config(scenario, planner_name, config, with_map=not args.no_map)
     make_planner(planner_name, scenario, config)  # refuse bad planner settings before any work
     check_output_folder(args.out, args.overwrite)

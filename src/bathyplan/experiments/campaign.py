@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.planners.registry import MAP_PLANNERS, PLANNERS
+from bathyplan.planners.registry import available_planners, needs_map
 from bathyplan.world.scenarios import load_scenario
 
 INCOMPLETE = ".incomplete"
@@ -70,10 +70,11 @@ class RunSpec:
 def campaign_runs(scenarios: Sequence[str], planners: Sequence[str], seeds: int
                   ) -> list[RunSpec]:
     """Every (scenario, planner, seed), seeds 0..seeds-1, after checking the names."""
-    unknown = [p for p in planners if p not in PLANNERS]
+    known = available_planners()
+    unknown = [p for p in planners if p not in known]
     if unknown:
         raise ConfigError(f"unknown planner(s) {', '.join(unknown)}; choose from "
-                          f"{', '.join(PLANNERS)}")
+                          f"{', '.join(known)}")
     if seeds < 1:
         raise ConfigError("--seeds must be at least 1")
     return [RunSpec(s, p, k) for k in range(seeds) for s in scenarios for p in planners]
@@ -221,7 +222,7 @@ def run_campaign(
         raise ConfigError(f"unknown backend {backend!r}; choose local or ray")
     budgets = _budgets(specs, config)
     jobs = [(spec, run_settings(spec, budgets.get(spec.scenario, config)
-                                if spec.planner in MAP_PLANNERS else config)) for spec in specs]
+                                if needs_map(spec.planner) else config)) for spec in specs]
     conflicts = settings_conflicts(jobs, root) if root.is_dir() else []
     if conflicts and not force:
         spec, difference = conflicts[0]
@@ -290,6 +291,6 @@ def _budgets(specs: Sequence[RunSpec], config: RunConfig) -> dict[str, RunConfig
     from bathyplan.survey.runner import default_budget
 
     out = {}
-    for name in sorted({s.scenario for s in specs if s.planner in MAP_PLANNERS}):
+    for name in sorted({s.scenario for s in specs if needs_map(s.planner)}):
         out[name] = config.replace("survey", budget=default_budget(load_scenario(name), config))
     return out

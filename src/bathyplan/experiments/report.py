@@ -6,7 +6,7 @@
   the non-myopic planner (or the first other planner) against the lawn-mower, from the saved map
   checkpoints of seed 0.
 - Table II: each planner component's time (mean ± std over all plans) and t_r.
-- A summary per scenario and planner (SPEC §5): distance to finish, the first d with
+- A summary per scenario and planner (docs/design.md, "Evaluation"): distance to finish, the first d with
   RMSE(d) <= RMSE_LM(final) + 0.02 RMSE(0), and the saving 1 - d_finish / d_LM; the residual
   error gap (final RMSE minus the lawn-mower's) as a share of RMSE(0); final coverage; and the
   share of plans per outcome. Written to ``report.md`` and ``summary.csv``.

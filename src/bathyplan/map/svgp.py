@@ -1,4 +1,4 @@
-"""Online SVGP map with uncertain inputs (SPEC §3, the paper's Eq. 2).
+"""Online SVGP map with uncertain inputs (the paper's Eq. 2; decisions in docs/design.md, "Map").
 
 Model: a GPyTorch ``ApproximateGP`` with ``num_inducing`` learned inducing points starting on a
 regular grid over the survey area's bounding box, a whitened ``VariationalStrategy`` with a

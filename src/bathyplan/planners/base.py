@@ -1,13 +1,61 @@
-"""The planner interface shared by the lawn-mower and the Bayesian-optimisation planners."""
+"""The planner interface shared by the lawn-mower and the Bayesian-optimisation planners, and
+the one thing planners may rely on in a map: :class:`MapPosterior`.
+
+As BoTorch's acquisition functions rely on ``Model.posterior`` alone, planners rely on a frozen
+map posterior alone (:class:`~bathyplan.map.posterior.SparsePosterior` is the one the online map
+gives); another map model plugs in by giving the same.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
 
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.vehicle import DubinsPath, Pose
+
+if TYPE_CHECKING:
+    import torch
+
+
+@runtime_checkable
+class MapPosterior(Protocol):
+    """A frozen map posterior, in the units planners use.
+
+    "Relative" units: the anomaly from the prior mean and sigma, both divided by the prior sigma
+    of unseen seabed (so unseen seabed is 0 and 1). Inputs are the local frame in metres;
+    ``normalise`` maps them to the model's inputs, whose unit ``scale`` metres is also the
+    ``lengthscale``'s.
+    """
+
+    lengthscale: float
+    scale: float
+
+    def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and sigma of the elevation in metres, the shape of ``x``."""
+        ...
+
+    def predict_relative(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Anomaly and sigma in relative units, the shape of ``x``."""
+        ...
+
+    def joint_relative(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint mean (..., n) and covariance (..., n, n) at (..., n, 2) normalised points, in
+        relative units (differentiable: the acquisition optimiser uses it)."""
+        ...
+
+    def normalise(self, x: np.ndarray, y: np.ndarray) -> torch.Tensor:
+        """Local points -> (n, 2) normalised inputs."""
+        ...
+
+    def condition(self, x: np.ndarray, y: np.ndarray, values: np.ndarray,
+                  noise: float | None = None) -> MapPosterior:
+        """This posterior after observing ``values`` (standardised) at local (x, y)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -20,8 +68,7 @@ class PlanningContext:
         distance: distance travelled so far, m.
         time: simulated time so far, s.
         remaining_budget: distance left before the survey ends, m (``inf`` without a budget).
-        map: a frozen snapshot of the bathymetric map (a
-            :class:`~bathyplan.map.posterior.SparsePosterior`), or ``None`` without one.
+        map: a frozen snapshot of the bathymetric map, or ``None`` without one.
         deadline: ``time.perf_counter()`` value by which the plan must be ready (``inf``: no
             limit); set by the survey loop's clock from the time left on the current path.
         plan_index: how many plans came before this one.
@@ -32,7 +79,7 @@ class PlanningContext:
     distance: float
     time: float
     remaining_budget: float
-    map: Any = None
+    map: MapPosterior | None = None
     deadline: float = math.inf
     plan_index: int = 0
 
@@ -52,10 +99,22 @@ class Plan:
 
 @runtime_checkable
 class Planner(Protocol):
-    """Something that proposes the vehicle's next path."""
+    """Something that proposes the vehicle's next path.
+
+    Attributes:
+        name: the planner's name in run folders and reports.
+        needs_map: it plans on the map (the survey then trains one, and gives the planner the
+            lawn-mower's length as its budget unless one is set).
+    """
 
     name: str
+    needs_map: bool
 
     def plan(self, context: PlanningContext) -> Plan | None:
         """The next path from ``context.start``, or ``None`` when the planner has finished."""
+        ...
+
+    def nominal_length(self, start: Pose) -> float | None:
+        """The length of everything it would fly from ``start``, m, if it knows it in advance
+        (a fixed pattern), else ``None`` (for the progress bar)."""
         ...

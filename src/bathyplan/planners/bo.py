@@ -59,6 +59,7 @@ class _BOPlanner:
     """What the myopic and non-myopic planners share."""
 
     name = "bo"
+    needs_map = True
     use_tree = False
 
     def __init__(self, area: SurveyArea, swath: SwathModel, turning_radius: float,
@@ -160,6 +161,10 @@ class _BOPlanner:
                            "viewpoint": [round(x, 3), round(y, 3)],
                            "heading": round(path.end.yaw, 5), "tree_nodes": 0,
                            "layers": {}, "timing": {"total_s": 0.0}})
+
+    def nominal_length(self, start: Pose) -> None:
+        """Unknown in advance: it plans as it goes."""
+        return None
 
     def plan(self, context: PlanningContext) -> Plan:
         """The next segment: viewpoint (layer 1 or a fail-safe), then heading (layer 2).

@@ -87,6 +87,7 @@ class LawnmowerPlanner:
     """
 
     name = "lawnmower"
+    needs_map = False
 
     def __init__(
         self,
@@ -104,6 +105,10 @@ class LawnmowerPlanner:
         self.line_offset_step = float(np.diff(centres).mean()) if len(centres) > 1 else 0.0
         self.turning_radius = vehicle.turning_radius
         self._next_line = 0
+
+    def nominal_length(self, start: Pose) -> float:
+        """The pattern's whole length from ``start``, m (the :class:`Planner` interface)."""
+        return self.pattern_length(start)
 
     def pattern_length(self, start: Pose) -> float:
         """Total length in m of the whole pattern flown from ``start``."""

@@ -1,4 +1,4 @@
-"""Layer 1: the non-myopic tree search over viewpoints (the paper's §III-B, SPEC §4).
+"""Layer 1: the non-myopic tree search over viewpoints (the paper's §III-B; docs/design.md, "Planners").
 
 Nodes are viewpoints. Expanding a node optimises one qUCB batch on that node's map over its
 horizon region: the q candidates become its children, each with the edge reward (value per metre

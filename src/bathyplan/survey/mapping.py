@@ -5,7 +5,8 @@ runs ``steps_per_second x chunk duration`` optimiser steps (the remainder carrie
 rate holds on average), and at every ``metrics.interval`` metres records a :class:`MetricRow`.
 
 RMSE(0), the first row, is the paper's prior map: the constant map at the first beams' mean depth
-(SPEC §5), computed directly, so that thresholds relative to it mean what they meant in the paper.
+(docs/design.md, "Evaluation"), computed directly, so that thresholds relative to it mean what
+they meant in the paper.
 The map's own prior (the chart's centre, see :class:`~bathyplan.map.svgp.DepthPrior`) is usually
 better than that.
 

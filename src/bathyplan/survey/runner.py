@@ -10,7 +10,7 @@ from typing import Any
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.planners.lawnmower import LawnmowerPlanner
-from bathyplan.planners.registry import MAP_PLANNERS, make_planner
+from bathyplan.planners.registry import make_planner, needs_map
 from bathyplan.survey.checks import check_geometry, check_size
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
@@ -35,7 +35,7 @@ def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfi
 
 
 def default_budget(scenario: Scenario, config: RunConfig) -> float:
-    """The lawn-mower's total length on this scenario: the comparison budget (SPEC §4)."""
+    """The lawn-mower's total length on this scenario: the comparison budget (docs/design.md, "Budget")."""
     lawnmower = LawnmowerPlanner(scenario.bathymetry, scenario.area, config.vehicle,
                                  config.sonar.swath_factor, config.lawnmower)
     return round(lawnmower.pattern_length(scenario.start), 1)
@@ -51,7 +51,7 @@ def checked_config(scenario: Scenario, planner_name: str, config: RunConfig, wit
             :mod:`bathyplan.survey.checks`).
     """
     check_geometry(scenario, config)
-    if planner_name in MAP_PLANNERS:
+    if needs_map(planner_name):
         if not with_map:
             raise ConfigError(f"planner {planner_name!r} plans on the map; drop --no-map")
         if config.survey.budget is None:
@@ -88,8 +88,8 @@ def run_to_folder(
         mapper = SurveyMapper(scenario, online_map, config.metrics, out / "checkpoints")
         observers.append(mapper)
     expected = config.survey.budget
-    if expected is None and hasattr(planner, "pattern_length"):
-        expected = planner.pattern_length(scenario.start)
+    if expected is None:
+        expected = planner.nominal_length(scenario.start)
     result = run_survey(
         scenario, planner, config, progress=progress, expected_distance=expected,
         observers=observers, stop_every=config.metrics.interval if with_map else None,

@@ -1,6 +1,6 @@
 """Scenarios: a ground-truth seabed, a survey area and a start pose.
 
-Named scenarios (SPEC §1), in the local frame of their grid:
+Named scenarios (docs/design.md, "Scenarios and evaluation"), in the local frame of their grid:
 
 - ``sh2007-5ha``: ``sh2007.bag`` (real, 0.5 m), area x [100, 300] y [300, 550] m, 5.0 ha;
 - ``sh2007-10ha``: the same grid, area x [110, 360] y [100, 500] m, 10.0 ha;

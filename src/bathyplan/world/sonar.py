@@ -25,11 +25,43 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bathyplan.config import SonarConfig
+from bathyplan.errors import ConfigError
+from bathyplan.validation import require_non_negative, require_positive
 from bathyplan.world.bathymetry import Bathymetry
 from bathyplan.world.navigation import NavigationSample
 
 BEAM_FIELDS = ("x", "y", "z", "omega_xx", "omega_xy", "omega_yy")
+
+
+@dataclass(frozen=True)
+class SonarConfig:
+    """Multibeam echosounder.
+
+    Attributes:
+        n_beams: beams per ping, spread evenly over the fan.
+        fan_angle_deg: full across-track opening angle in degrees.
+        ping_rate: pings per second.
+        range_noise_std: 1-sigma range noise in m, added to the true slant range.
+    """
+
+    n_beams: int = 64
+    fan_angle_deg: float = 90.0
+    ping_rate: float = 20.0
+    range_noise_std: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_beams, int) or self.n_beams < 1:
+            raise ConfigError(f"SonarConfig.n_beams must be a positive integer, got {self.n_beams!r}")
+        require_positive(self, "fan_angle_deg", "ping_rate")
+        require_non_negative(self, "range_noise_std")
+        if self.fan_angle_deg >= 180.0:
+            raise ConfigError("SonarConfig.fan_angle_deg must be below 180 degrees")
+
+    @property
+    def swath_factor(self) -> float:
+        """Swath width divided by altitude: 2 tan(fan / 2)."""
+        return 2.0 * math.tan(math.radians(self.fan_angle_deg) / 2.0)
+
 
 
 @dataclass
