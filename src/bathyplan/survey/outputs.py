@@ -67,9 +67,21 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
         "plan_outcomes": dict(Counter(p.get("outcome") for p in result.plans if "outcome" in p)),
         "layer_outcomes": _layer_outcomes(result.plans),
         "area_ha": round(scenario.area.size_m2 / 10_000, 4),
+        "grid_cell_size_m": scenario.bathymetry.cell_size,
+        "grid_crs": _crs_name(scenario.bathymetry.georef.crs_wkt),
         "wall_time_s": round(result.wall_time, 3),
         "realtime_factor": round(result.wall_time / result.duration, 5) if result.duration else None,
     }
+
+
+def _crs_name(wkt: str | None) -> str | None:
+    """``EPSG:n`` where the CRS has a code, else its WKT; ``None`` for local metres."""
+    if not wkt:
+        return None
+    from rasterio.crs import CRS
+
+    code = CRS.from_wkt(wkt).to_epsg()
+    return f"EPSG:{code}" if code else wkt
 
 
 def write_run(

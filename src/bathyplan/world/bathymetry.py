@@ -158,4 +158,4 @@ class Bathymetry:
 
     def __repr__(self) -> str:
         ny, nx = self.shape
-        return f"Bathymetry({self.name!r}, {ny}x{nx} cells of {self.cell_size} m)"
+        return f"Bathymetry({self.name!r}, {ny}x{nx} cells of {self.cell_size:.4g} m)"

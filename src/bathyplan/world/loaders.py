@@ -8,6 +8,8 @@ file into a :class:`~bathyplan.errors.DataError` with a one-line reason.
 
 from __future__ import annotations
 
+import math
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Callable
@@ -154,7 +156,15 @@ def _parse_bag_metadata(xml_text: str, path: Path) -> tuple[float, float, float,
 
 # --- GeoTIFF --------------------------------------------------------------------------------
 def load_geotiff(path: str | Path) -> Bathymetry:
-    """Read band 1 of a north-up GeoTIFF with rasterio (no-data cells become NaN)."""
+    """Read band 1 of a GeoTIFF with rasterio (no-data cells become NaN), in true metres.
+
+    A north-up raster of square cells in a metric projected CRS is used as it is. Anything else
+    is resampled (rasterio's warp, bilinear) onto square north-up cells: a geographic or
+    non-metric CRS (degrees, Web Mercator's stretched metres) to the UTM zone of the grid's
+    centre; a south-up, rotated or non-square raster in a metric CRS within that CRS. The cell
+    size keeps the source's finest ground resolution. A raster with no CRS is taken as local
+    metres (with a note on stderr). What was done is said on stderr.
+    """
     import rasterio
     from rasterio.errors import RasterioIOError
 
@@ -165,15 +175,90 @@ def load_geotiff(path: str | Path) -> Bathymetry:
             transform, crs = ds.transform, ds.crs
     except RasterioIOError as exc:
         raise DataError(f"{path}: cannot read as GeoTIFF ({exc})") from None
-    if transform.b != 0 or transform.d != 0 or transform.e >= 0:
-        raise DataError(f"{path}: only north-up, axis-aligned rasters are supported")
-    if abs(abs(transform.a) - abs(transform.e)) > 1e-9 * abs(transform.a):
-        raise DataError(f"{path}: non-square cells {transform.a} x {-transform.e} are not supported")
-    elevation = np.ma.filled(band.astype(np.float32), np.nan)[::-1]
+    grid = np.ma.filled(band.astype(np.float32), np.nan)
+    if crs is None:
+        print(f"bathyplan: {path.name} has no CRS: its coordinates are taken as local metres",
+              file=sys.stderr)
+    aligned = transform.b == 0 and transform.d == 0 and transform.e < 0
+    square = abs(abs(transform.a) - abs(transform.e)) <= 1e-9 * abs(transform.a)
+    metric = crs is None or (crs.is_projected and _metres_per_unit(crs) == 1.0
+                             and not _is_web_mercator(crs))
+    if not (aligned and square and metric):
+        grid, transform, crs = _resample_to_metres(grid, transform, crs, path)
+    elevation = grid[::-1]
     cell = float(transform.a)
-    origin_north = float(transform.f + transform.e * band.shape[0])
+    origin_north = float(transform.f + transform.e * grid.shape[0])
     georef = GeoReference(float(transform.c), origin_north, crs.to_wkt() if crs else None)
     return Bathymetry(elevation, cell, georef, name=path.stem)
+
+
+def _metres_per_unit(crs) -> float | None:
+    try:
+        return float(crs.linear_units_factor[1])
+    except Exception:  # rasterio raises CRSError for CRS without linear units (geographic)
+        return None
+
+
+def _is_web_mercator(crs) -> bool:
+    # Web Mercator's metres are not ground metres (1 / cos(latitude) too long).
+    return crs.to_epsg() in (3857, 3785, 900913) or "Pseudo-Mercator" in crs.to_wkt()
+
+
+def _utm_of(crs, transform, shape: tuple[int, int]):
+    """The UTM CRS (WGS 84) of a grid's centre."""
+    from rasterio.crs import CRS
+    from rasterio.warp import transform as warp_points
+
+    rows, cols = shape
+    x, y = transform * (cols / 2.0, rows / 2.0)
+    lon, lat = warp_points(crs, CRS.from_epsg(4326), [x], [y])
+    zone = int((lon[0] + 180.0) // 6.0) % 60 + 1
+    return CRS.from_epsg((32600 if lat[0] >= 0 else 32700) + zone)
+
+
+def _ground_resolution(transform, source_crs, target_crs, shape: tuple[int, int]) -> float:
+    """The finer of a source pixel's two sides at the grid's centre, in target metres."""
+    from rasterio.warp import transform as warp_points
+
+    rows, cols = shape
+    c, r = cols / 2.0, rows / 2.0
+    xs, ys = zip(*(transform * p for p in ((c, r), (c + 1, r), (c, r + 1))), strict=True)
+    tx, ty = warp_points(source_crs, target_crs, list(xs), list(ys))
+    return float(min(math.hypot(tx[1] - tx[0], ty[1] - ty[0]),
+                     math.hypot(tx[2] - tx[0], ty[2] - ty[0])))
+
+
+def _resample_to_metres(grid: np.ndarray, transform, crs, path: Path):
+    """Square north-up cells in true metres (see :func:`load_geotiff`); returns the grid (row 0
+    north), its transform and CRS."""
+    from rasterio.crs import CRS
+    from rasterio.transform import array_bounds, from_origin
+    from rasterio.warp import Resampling, calculate_default_transform, reproject
+
+    local = crs is None
+    source_crs = CRS.from_epsg(32631) if local else crs  # any metric CRS: an affine resampling
+    metric = local or (crs.is_projected and _metres_per_unit(crs) == 1.0
+                       and not _is_web_mercator(crs))
+    target_crs = source_crs if metric else _utm_of(crs, transform, grid.shape)
+    rows, cols = grid.shape
+    west, south, east, north = array_bounds(rows, cols, transform)
+    default, width, height = calculate_default_transform(
+        source_crs, target_crs, cols, rows, left=min(west, east), bottom=min(south, north),
+        right=max(west, east), top=max(south, north))
+    cell = _ground_resolution(transform, source_crs, target_crs, grid.shape)
+    bounds_t = (default.c, default.f + default.e * height, default.c + default.a * width,
+                default.f)
+    width = max(2, int(np.ceil((bounds_t[2] - bounds_t[0]) / cell)))
+    height = max(2, int(np.ceil((bounds_t[3] - bounds_t[1]) / cell)))
+    target_transform = from_origin(bounds_t[0], bounds_t[3], cell, cell)
+    target = np.full((height, width), np.nan, dtype=np.float32)
+    reproject(source=grid, destination=target, src_transform=transform, src_crs=source_crs,
+              dst_transform=target_transform, dst_crs=target_crs, src_nodata=np.nan,
+              dst_nodata=np.nan, resampling=Resampling.bilinear)
+    what = ("resampled to square north-up cells" if metric
+            else f"reprojected from {crs.to_string()} to {target_crs.to_string()}")
+    print(f"bathyplan: {path.name} {what} of {cell:.3g} m", file=sys.stderr)
+    return target, target_transform, None if local else target_crs
 
 
 # --- netCDF / GMT ---------------------------------------------------------------------------
