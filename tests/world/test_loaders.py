@@ -134,3 +134,55 @@ def test_bad_files_raise_data_errors(tmp_path, name, content, message):
         path.write_bytes(content)
     with pytest.raises(DataError, match=message):
         load_bathymetry(path, cell_size=1.0)
+
+
+SMXML = """<?xml version="1.0"?>
+<smXML:MD_Metadata xmlns:smXML="http://metadata.dgiwg.org/smXML"
+    xmlns:gml="http://www.opengis.net/gml"><spatialRepresentationInfo><smXML:MD_Georectified>
+<numberOfDimensions>2</numberOfDimensions><axisDimensionProperties><smXML:MD_Dimension>
+<dimensionName>row</dimensionName><dimensionSize>{rows}</dimensionSize><resolution>
+<smXML:Measure><smXML:value>{cell}</smXML:value><smXML:uom_r/></smXML:Measure></resolution>
+</smXML:MD_Dimension></axisDimensionProperties><axisDimensionProperties><smXML:MD_Dimension>
+<dimensionName>column</dimensionName><dimensionSize>{cols}</dimensionSize><resolution>
+<smXML:Measure><smXML:value>{cell}</smXML:value><smXML:uom_r/></smXML:Measure></resolution>
+</smXML:MD_Dimension></axisDimensionProperties><cellGeometry>point</cellGeometry><cornerPoints>
+<gml:Point><gml:coordinates decimal="." cs="," ts=" ">{x0},{y0} {x1},{y1}</gml:coordinates>
+</gml:Point></cornerPoints></smXML:MD_Georectified></spatialRepresentationInfo>
+<referenceSystemInfo><smXML:MD_CRS><projection><smXML:RS_Identifier><code>UTM</code>
+</smXML:RS_Identifier></projection><ellipsoid><smXML:RS_Identifier><code>WGS84</code>
+</smXML:RS_Identifier></ellipsoid><datum><smXML:RS_Identifier><code>{datum}</code>
+</smXML:RS_Identifier></datum><projectionParameters><smXML:MD_ProjectionParameters>
+<zone>{zone}</zone><longitudeOfCentralMeridian>-69</longitudeOfCentralMeridian>
+<falseEasting>500000</falseEasting></smXML:MD_ProjectionParameters></projectionParameters>
+</smXML:MD_CRS></referenceSystemInfo></smXML:MD_Metadata>"""
+
+
+def _bag_1x(path, grid, cell, sw, zone="19", datum="WGS84"):
+    import h5py
+
+    rows, cols = grid.shape
+    xml = SMXML.format(rows=rows, cols=cols, cell=cell, x0=sw[0], y0=sw[1],
+                       x1=sw[0] + (cols - 1) * cell, y1=sw[1] + (rows - 1) * cell, zone=zone,
+                       datum=datum)
+    with h5py.File(path, "w") as bag:
+        root = bag.create_group("BAG_root")
+        root.attrs["Bag Version"] = "1.4.0"
+        root.create_dataset("elevation", data=np.where(np.isnan(grid), 1e6, grid).astype("f4"))
+        root.create_dataset("metadata", data=np.frombuffer(xml.encode(), dtype="S1"))
+
+
+def test_a_bag_1x_with_smxml_metadata_loads_like_the_same_data_in_bag_2(tmp_path, sh2007):
+    sw = (sh2007.georef.origin_easting + 0.25, sh2007.georef.origin_northing + 0.25)
+    _bag_1x(tmp_path / "old.bag", sh2007.elevation, 0.5, sw)
+    old = load_bag(tmp_path / "old.bag")
+    np.testing.assert_array_equal(old.elevation, sh2007.elevation)
+    assert old.cell_size == sh2007.cell_size
+    assert (old.georef.origin_easting, old.georef.origin_northing) == (
+        sh2007.georef.origin_easting, sh2007.georef.origin_northing)
+    assert rasterio.crs.CRS.from_user_input(old.georef.crs_wkt).to_epsg() == 32619
+
+
+def test_a_bag_1x_reference_system_without_a_crs_is_one_clear_error(tmp_path):
+    _bag_1x(tmp_path / "odd.bag", np.full((4, 4), -10.0), 1.0, (0.0, 0.0), datum="MLLW")
+    with pytest.raises(DataError, match="cannot be mapped to a CRS"):
+        load_bag(tmp_path / "odd.bag")

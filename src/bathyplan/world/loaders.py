@@ -116,6 +116,8 @@ def _parse_bag_metadata(xml_text: str, path: Path) -> tuple[float, float, float,
         root = ET.fromstring(xml_text)
     except ET.ParseError as exc:
         raise DataError(f"{path}: BAG metadata is not valid XML ({exc})") from None
+    if _local(root.tag) == "MD_Metadata" and root.tag.startswith("{" + _SMXML):
+        return _parse_smxml(root, path)
     coords = None
     for ns in ("gml", "gml31"):
         node = root.find(f".//gmd:cornerPoints//{ns}:coordinates", _XML_NS)
@@ -152,6 +154,64 @@ def _parse_bag_metadata(xml_text: str, path: Path) -> tuple[float, float, float,
             crs = text
             break
     return sw[0], sw[1], resolutions[0], crs
+
+
+_SMXML = "http://metadata.dgiwg.org/smXML"
+_UTM_DATUMS = {"WGS84": (32600, 32700), "WGS 84": (32600, 32700), "NAD83": (26900, None),
+               "NAD 83": (26900, None)}
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1]
+
+
+def _children(node: ET.Element, *names: str) -> list[ET.Element]:
+    """Descendants along a path of local names (namespaces ignored: BAG 1.x files mix a
+    prefixed smXML schema with unprefixed elements)."""
+    found = [node]
+    for name in names:
+        found = [c for n in found for c in n.iter() if c is not n and _local(c.tag) == name]
+    return found
+
+
+def _parse_smxml(root: ET.Element, path: Path) -> tuple[float, float, float, str | None]:
+    """The georeference of BAG 1.0-1.4 metadata (the ``smXML`` schema, before ISO 19139)."""
+    coords = _children(root, "cornerPoints", "coordinates")
+    if not coords or not coords[0].text:
+        raise DataError(f"{path}: BAG 1.x metadata has no corner points")
+    try:
+        sw = [float(v) for v in coords[0].text.split()[0].split(",")]
+        resolutions = [float(n.text) for n in _children(root, "MD_Dimension", "resolution",
+                                                           "value") if n.text]
+    except ValueError:
+        raise DataError(f"{path}: unreadable BAG 1.x corner points or resolution") from None
+    if not resolutions:
+        raise DataError(f"{path}: BAG 1.x metadata has no grid resolution")
+    if max(resolutions) - min(resolutions) > 1e-9 * max(resolutions):
+        raise DataError(f"{path}: non-square BAG cells {resolutions} are not supported")
+    return sw[0], sw[1], resolutions[0], _smxml_crs(root, path)
+
+
+def _smxml_crs(root: ET.Element, path: Path) -> str:
+    """An EPSG code from the smXML reference system: a UTM zone and a datum."""
+    def text(*names: str) -> str:
+        nodes = [n for n in _children(root, "referenceSystemInfo", *names) if n.text]
+        return nodes[0].text.strip() if nodes else ""
+
+    projection = text("projection", "code").upper()
+    datum = text("datum", "code").upper()
+    zone = text("projectionParameters", "zone")
+    false_northing = text("projectionParameters", "falseNorthing") or "0"
+    if projection != "UTM" or datum not in _UTM_DATUMS or not zone.lstrip("-").isdigit():
+        raise DataError(f"{path}: BAG 1.x reference system (projection {projection or '?'}, "
+                        f"datum {datum or '?'}, zone {zone or '?'}) cannot be mapped to a CRS; "
+                        f"only UTM on WGS84 or NAD83 is known")
+    number = abs(int(zone))
+    south = int(zone) < 0 or float(false_northing) >= 1e7
+    north_base, south_base = _UTM_DATUMS[datum]
+    if not 1 <= number <= 60 or (south and south_base is None):
+        raise DataError(f"{path}: BAG 1.x UTM zone {zone} on {datum} has no EPSG code")
+    return f"EPSG:{(south_base if south else north_base) + number}"
 
 
 # --- GeoTIFF --------------------------------------------------------------------------------
