@@ -186,3 +186,60 @@ def test_a_bag_1x_reference_system_without_a_crs_is_one_clear_error(tmp_path):
     _bag_1x(tmp_path / "odd.bag", np.full((4, 4), -10.0), 1.0, (0.0, 0.0), datum="MLLW")
     with pytest.raises(DataError, match="cannot be mapped to a CRS"):
         load_bag(tmp_path / "odd.bag")
+
+
+def _s102(path, depth, origin, spacing, epsg=32619):
+    """An S-102 file as the standard lays it out (h5py; the fixture needs no s100py)."""
+    import h5py
+
+    rows, cols = depth.shape
+    with h5py.File(path, "w") as f:
+        f.attrs["productSpecification"] = "INT.IHO.S-102.2.2"
+        f.attrs["horizontalCRS"] = epsg
+        coverage = f.create_group("BathymetryCoverage/BathymetryCoverage.01")
+        for key, value in (("gridOriginLongitude", origin[0]), ("gridOriginLatitude", origin[1]),
+                           ("gridSpacingLongitudinal", spacing),
+                           ("gridSpacingLatitudinal", spacing),
+                           ("numPointsLongitudinal", cols), ("numPointsLatitudinal", rows)):
+            coverage.attrs[key] = value
+        values = np.zeros(depth.shape, dtype=[("depth", "f4"), ("uncertainty", "f4")])
+        values["depth"] = np.where(np.isnan(depth), 1e6, depth)
+        coverage.create_group("Group_001").create_dataset("values", data=values)
+
+
+def test_an_s102_surface_loads_with_its_corner_cell_size_and_depths(tmp_path):
+    rows, cols = 30, 40
+    depth = 10.0 + 0.1 * np.arange(rows)[:, None] + 0.01 * np.arange(cols)[None, :]
+    depth[0, 0] = np.nan
+    _s102(tmp_path / "102US00_TEST.h5", depth, (361_000.0, 4_769_400.0), 2.0)
+    bathy = load_bathymetry(tmp_path / "102US00_TEST.h5")
+    assert bathy.cell_size == 2.0 and bathy.shape == (rows, cols)
+    assert (bathy.georef.origin_easting, bathy.georef.origin_northing) == (360_999.0, 4_769_399.0)
+    np.testing.assert_allclose(bathy.elevation[1:, 1:], -depth[1:, 1:], rtol=1e-6)
+    assert np.isnan(bathy.elevation[0, 0])  # the fill value
+    assert rasterio.crs.CRS.from_user_input(bathy.georef.crs_wkt).to_epsg() == 32619
+
+
+def test_an_hdf5_file_that_is_not_s102_is_refused(tmp_path):
+    import h5py
+
+    with h5py.File(tmp_path / "other.h5", "w") as f:
+        f.create_dataset("x", data=[1, 2])
+    with pytest.raises(DataError, match="not S-102"):
+        load_bathymetry(tmp_path / "other.h5")
+
+
+@pytest.mark.parametrize("kind", ["bag1x", "s102"])
+def test_survey_without_a_map_completes_on_each_new_format(tmp_path, kind):
+    from bathyplan.cli.main import main
+
+    grid = -15.0 - 0.02 * np.arange(120)[:, None] + np.zeros((1, 120))
+    if kind == "bag1x":
+        path = tmp_path / "old.bag"
+        _bag_1x(path, grid, 1.0, (361_000.0, 4_769_400.0))
+    else:
+        path = tmp_path / "surface.h5"
+        _s102(path, -grid, (361_000.0, 4_769_400.0), 1.0)
+    assert main(["survey", "--bathymetry", str(path), "--area", "10,110,10,110",
+                 "--planner", "lawnmower", "--no-map", "--no-progress", "--budget", "200",
+                 "--beams", "16", "--ping-rate", "2", "--out", str(tmp_path / "run")]) == 0

@@ -79,8 +79,12 @@ def _crs_name(wkt: str | None) -> str | None:
     if not wkt:
         return None
     from rasterio.crs import CRS
+    from rasterio.errors import CRSError
 
-    code = CRS.from_wkt(wkt).to_epsg()
+    try:
+        code = CRS.from_user_input(wkt).to_epsg()
+    except CRSError:
+        return wkt
     return f"EPSG:{code}" if code else wkt
 
 

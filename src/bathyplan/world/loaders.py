@@ -49,6 +49,8 @@ def load_bathymetry(
     suffix = path.suffix.lower()
     readers: dict[str, Callable[[], Bathymetry]] = {
         ".bag": lambda: load_bag(path),
+        ".h5": lambda: load_s102(path),
+        ".hdf5": lambda: load_s102(path),
         ".tif": lambda: load_geotiff(path),
         ".tiff": lambda: load_geotiff(path),
         ".nc": lambda: load_netcdf(path),
@@ -212,6 +214,58 @@ def _smxml_crs(root: ET.Element, path: Path) -> str:
     if not 1 <= number <= 60 or (south and south_base is None):
         raise DataError(f"{path}: BAG 1.x UTM zone {zone} on {datum} has no EPSG code")
     return f"EPSG:{(south_base if south else north_base) + number}"
+
+
+S102_FILL = 1.0e6
+
+
+def load_s102(path: str | Path) -> Bathymetry:
+    """Read an IHO S-102 bathymetric surface (HDF5, the successor of BAG) with h5py.
+
+    The first ``BathymetryCoverage/BathymetryCoverage.01/Group_001/values`` grid: depths
+    (positive down, turned into elevations), row 0 at the grid origin (the south-west node), its
+    spacing and origin from the coverage's attributes and the CRS from the root's
+    ``horizontalCRS`` (S-102 2.2+) or ``horizontalDatumValue`` (earlier editions) EPSG code. A
+    grid in geographic degrees is reprojected to UTM as GeoTIFFs are.
+    """
+    import h5py
+
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if "BathymetryCoverage" not in f:
+                raise DataError(f"{path}: an HDF5 file but not S-102 (no BathymetryCoverage)")
+            coverage = f["BathymetryCoverage/BathymetryCoverage.01"]
+            values = coverage["Group_001/values"][()]
+            attrs = {k: coverage.attrs[k] for k in coverage.attrs}
+            epsg = f.attrs.get("horizontalCRS", f.attrs.get("horizontalDatumValue"))
+    except DataError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"{path}: cannot read as S-102/HDF5 ({exc})") from None
+    try:
+        depth = np.asarray(values["depth"] if values.dtype.names else values, dtype=np.float64)
+        x0, y0 = float(attrs["gridOriginLongitude"]), float(attrs["gridOriginLatitude"])
+        dx, dy = float(attrs["gridSpacingLongitudinal"]), float(attrs["gridSpacingLatitudinal"])
+        code = int(np.asarray(epsg).item())
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{path}: S-102 grid attributes missing or unreadable ({exc})") from None
+    depth[(depth >= S102_FILL * 0.99) | ~np.isfinite(depth)] = np.nan
+    elevation = -depth  # S-102 depths are positive down
+    from rasterio.crs import CRS
+    from rasterio.transform import Affine
+
+    crs = CRS.from_epsg(code)
+    # Nodes (cell centres) from the south-west origin; as a north-up raster of cells:
+    rows = elevation.shape[0]
+    transform = Affine(dx, 0.0, x0 - dx / 2, 0.0, -dy, y0 + (rows - 0.5) * dy)
+    north_up = elevation[::-1].astype(np.float32)
+    if not (crs.is_projected and _metres_per_unit(crs) == 1.0 and abs(dx - dy) <= 1e-9 * dx):
+        north_up, transform, crs = _resample_to_metres(north_up, transform, crs, path)
+    cell = float(transform.a)
+    origin_north = float(transform.f + transform.e * north_up.shape[0])
+    georef = GeoReference(float(transform.c), origin_north, crs.to_wkt())
+    return Bathymetry(north_up[::-1], cell, georef, name=path.stem)
 
 
 # --- GeoTIFF --------------------------------------------------------------------------------
