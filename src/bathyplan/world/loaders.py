@@ -38,7 +38,8 @@ def load_bathymetry(
         path: the file.
         cell_size: grid cell size in m; required for XYZ/CSV and for arrays that do not carry it.
         positive_down: the file holds depths (positive down) rather than elevations; only for
-            formats that do not say so themselves (XYZ/CSV, NumPy).
+            formats that do not say so themselves (XYZ/CSV, NumPy); for netCDF it forces what is
+            otherwise inferred from the variable (with a note on stderr).
 
     Raises:
         DataError: the file is missing, of an unknown format, corrupt, or lacks what is needed.
@@ -53,9 +54,9 @@ def load_bathymetry(
         ".hdf5": lambda: load_s102(path),
         ".tif": lambda: load_geotiff(path),
         ".tiff": lambda: load_geotiff(path),
-        ".nc": lambda: load_netcdf(path),
-        ".nc4": lambda: load_netcdf(path),
-        ".grd": lambda: load_netcdf(path),
+        ".nc": lambda: load_netcdf(path, positive_down),
+        ".nc4": lambda: load_netcdf(path, positive_down),
+        ".grd": lambda: load_netcdf(path, positive_down),
         ".xyz": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
         ".csv": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
         ".txt": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
@@ -93,6 +94,9 @@ def load_bag(path: str | Path) -> Bathymetry:
             if "BAG_root/elevation" not in bag:
                 raise DataError(f"{path}: not a BAG file (no BAG_root/elevation)")
             elevation = np.asarray(bag["BAG_root/elevation"][()], dtype=np.float32)
+            if "BAG_root/varres_refinements" in bag:
+                print(f"bathyplan: {path.name} is a variable-resolution BAG: its base grid is "
+                      f"used, its refinements are not", file=sys.stderr)
             metadata = bag["BAG_root/metadata"][()] if "BAG_root/metadata" in bag else None
     except DataError:
         raise
@@ -381,7 +385,7 @@ _X_NAMES = ("x", "lon", "longitude", "easting", "e")
 _Y_NAMES = ("y", "lat", "latitude", "northing", "n")
 
 
-def load_netcdf(path: str | Path) -> Bathymetry:
+def load_netcdf(path: str | Path, positive_down: bool = False) -> Bathymetry:
     """Read a regular 2-D grid from a netCDF or GMT ``.grd`` file with xarray.
 
     The grid variable is the first of ``elevation, z, depth, Band1, height, topo, bathymetry``
@@ -413,7 +417,11 @@ def load_netcdf(path: str | Path) -> Bathymetry:
         xs = np.asarray(var[xdim].values, dtype=np.float64)
         ys = np.asarray(var[ydim].values, dtype=np.float64)
         values = np.asarray(var.values, dtype=np.float32)
-        positive_down = var_name == "depth" or str(var.attrs.get("positive", "")).lower() == "down"
+        inferred = var_name == "depth" or str(var.attrs.get("positive", "")).lower() == "down"
+        if inferred and not positive_down:
+            print(f"bathyplan: {path.name}: {var_name!r} holds depths (positive down), read as "
+                  f"elevations", file=sys.stderr)
+        positive_down = positive_down or inferred
         crs = None
         for name in ("crs", "spatial_ref"):
             if name in ds.variables:
