@@ -177,7 +177,11 @@ class RunConfig:
         except for ``budget``, which ``None`` means unlimited)."""
         kept = {k: v for k, v in changes.items() if v is not None or k == "budget"}
         try:
-            updated = dataclasses.replace(getattr(self, section), **kept)
+            if section == "navigation" and "profile" in kept:
+                # Another profile starts from its own values, not from the old profile's.
+                updated = NavigationConfig(**kept)
+            else:
+                updated = dataclasses.replace(getattr(self, section), **kept)
         except TypeError as exc:
             raise ConfigError(f"unknown key in [{section}]: {exc}") from None
         return dataclasses.replace(self, **{section: updated})

@@ -114,3 +114,11 @@ def test_a_profile_value_can_be_overridden_and_an_unknown_profile_is_refused():
     assert config.heading_bias_std == 0.0 and config.speed_scale_std == 0.02
     with pytest.raises(ConfigError, match="profile"):
         NavigationConfig(profile="gps")
+
+
+def test_a_run_configuration_switched_to_another_profile_takes_its_values():
+    from bathyplan.config import RunConfig
+
+    config = RunConfig().replace("navigation", profile="dead-reckoning")
+    assert config.navigation == NavigationConfig(profile="dead-reckoning")
+    assert config.navigation.heading_bias_std == 0.01
