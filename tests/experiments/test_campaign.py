@@ -204,6 +204,19 @@ def test_a_folder_that_no_campaign_made_is_refused_and_left_alone(tmp_path):
     assert (out / "failed" / "notes.json").read_text() == "{}"
 
 
+def _expect_group_gone(pgid, message, within=10.0):
+    """Wait until no process of the group is left; kill it and fail otherwise."""
+    deadline = time.time() + within
+    while time.time() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.2)
+    os.killpg(pgid, signal.SIGKILL)
+    pytest.fail(message)
+
+
 def test_killing_only_the_main_process_stops_the_workers(tmp_path):
     out = tmp_path / "camp"
     argv = [sys.executable, "-m", "bathyplan.cli.main", *_campaign(tmp_path, out)]
@@ -215,16 +228,7 @@ def test_killing_only_the_main_process_stops_the_workers(tmp_path):
         time.sleep(0.2)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    deadline = time.time() + 10
-    while time.time() < deadline:
-        try:
-            os.killpg(proc.pid, 0)  # any process left in the campaign's group?
-        except ProcessLookupError:
-            break
-        time.sleep(0.2)
-    else:
-        os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail("a worker outlived the campaign's main process")
+    _expect_group_gone(proc.pid, "a worker outlived the campaign's main process")
     assert _finished(out) == []
 
 
@@ -238,16 +242,7 @@ def test_sigint_stops_the_campaign_and_a_resume_loses_and_repeats_nothing(tmp_pa
         time.sleep(0.1)
     os.kill(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=30) == 130 and "interrupted" in proc.stderr.read()
-    deadline = time.time() + 10
-    while time.time() < deadline:
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.2)
-    else:
-        os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail("a worker outlived the interrupted campaign")
+    _expect_group_gone(proc.pid, "a worker outlived the interrupted campaign")
     before = {run: (out / run / "summary.json").stat().st_mtime_ns for run in _finished(out)}
     done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr

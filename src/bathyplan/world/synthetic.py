@@ -11,6 +11,12 @@ import numpy as np
 from bathyplan.world.bathymetry import Bathymetry, GeoReference
 
 
+def _cell_centres(width: float, height: float, cell_size: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ny, nx) x and y of the cell centres of a grid from the origin, m."""
+    nx, ny = round(width / cell_size), round(height / cell_size)
+    return np.meshgrid((np.arange(nx) + 0.5) * cell_size, (np.arange(ny) + 0.5) * cell_size)
+
+
 def synthetic_seabed(
     seed: int = 0, width: float = 240.0, height: float = 240.0, cell_size: float = 0.5
 ) -> Bathymetry:
@@ -25,10 +31,7 @@ def synthetic_seabed(
         A grid with elevations between about -19 m and -11 m.
     """
     rng = np.random.default_rng(seed)
-    nx, ny = round(width / cell_size), round(height / cell_size)
-    x = (np.arange(nx) + 0.5) * cell_size
-    y = (np.arange(ny) + 0.5) * cell_size
-    xx, yy = np.meshgrid(x, y)
+    xx, yy = _cell_centres(width, height, cell_size)
     u, v = xx / width, yy / height
 
     z = -14.0 - 2.0 * u + 0.8 * v  # regional slope, deeper to the east
@@ -73,10 +76,7 @@ def canyon_seabed(
         A grid with elevations between about -42 m and -10 m.
     """
     rng = np.random.default_rng(seed)
-    nx, ny = round(width / cell_size), round(height / cell_size)
-    x = (np.arange(nx) + 0.5) * cell_size
-    y = (np.arange(ny) + 0.5) * cell_size
-    xx, yy = np.meshgrid(x, y)
+    xx, yy = _cell_centres(width, height, cell_size)
 
     # The canyon runs south to north and meanders; its floor deepens to the north.
     phase = rng.uniform(0, 2 * np.pi)
