@@ -154,7 +154,10 @@ def test_report_says_never_and_gives_the_lawnmower_no_saving(tmp_path):
              if line.startswith("| lawnmower") or line.startswith("| myopic")]
     assert table and all("nan" not in line.lower() for line in table)
     lawnmower = next(line for line in table if line.startswith("| lawnmower"))
-    assert lawnmower.split("|")[6].strip() == "—"
+    header = next(line for line in (out / "report.md").read_text().splitlines()
+                  if line.startswith("| planner"))
+    column = [c.strip() for c in header.split("|")].index("saving")
+    assert lawnmower.split("|")[column].strip() == "—"
 
 
 def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():

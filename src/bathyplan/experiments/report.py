@@ -139,6 +139,11 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
             saving = 1.0 - finish / lm_length if planner != "lawnmower" else float("nan")
             gap = (np.mean([r["metrics"]["rmse_m"][-1] for r in group]) - lm_final) / lm_rmse0
+        adaptive = runs.get((scenario, "adaptive"))
+        saving_adaptive = float("nan")
+        if adaptive and planner not in ("lawnmower", "adaptive"):
+            adaptive_length = float(np.mean([r["summary"]["distance_m"] for r in adaptive]))
+            saving_adaptive = 1.0 - finish / adaptive_length
         outcomes = Counter(p.get("outcome", "lawnmower") for r in group for p in r["plans"])
         total = sum(outcomes.values())
         rows.append({
@@ -146,6 +151,8 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             "rmse0_m": rmse0,
             "final_rmse_m": float(np.mean([r["metrics"]["rmse_m"][-1] for r in group])),
             "distance_to_finish_m": finish, "saving": saving, "residual_gap": gap,
+            "saving_vs_adaptive": saving_adaptive,
+            "distance_m": float(np.mean([r["summary"]["distance_m"] for r in group])),
             "finished_runs": sum(np.isfinite(distance_to_finish(r["metrics"], threshold))
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
@@ -277,10 +284,12 @@ def write_report(root: Path) -> Path:
                 lines += [f"![Figure 4]({lapse.name})", ""]
         lines += [
                   "| planner | seeds | final RMSE (m) | runs reaching the lawn-mower level | "
-                  "distance to finish (m) | saving | residual gap (% RMSE(0)) | final coverage | "
+                  "distance flown (m) | distance to finish (m) | saving | saving against the "
+                  "adaptive lines | residual gap (% RMSE(0)) | final coverage | "
                   "path / straight line | new seabed (m²/m) | least over 200 m (m²/m) | "
                   "plans per outcome |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
+                  "| --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
             shares = ", ".join(f"{k[6:].replace('_', ' ')} {100 * v:.0f} %"
                                for k, v in row.items() if k.startswith("plans_"))
@@ -288,9 +297,12 @@ def write_report(root: Path) -> Path:
                       if np.isfinite(row["distance_to_finish_m"]) else "never")
             saving = (f"{100 * row['saving']:.1f} %" if np.isfinite(row["saving"])
                       else ("—" if row["planner"] == "lawnmower" else "never"))
+            versus = (f"{100 * row['saving_vs_adaptive']:.1f} %"
+                      if np.isfinite(row["saving_vs_adaptive"]) else "—")
             lines.append(
                 f"| {row['planner']} | {row['seeds']} | {row['final_rmse_m']:.3f} | "
-                f"{row['finished_runs']} of {row['seeds']} | {finish} | {saving} | "
+                f"{row['finished_runs']} of {row['seeds']} | {row['distance_m']:.0f} | {finish} | "
+                f"{saving} | {versus} | "
                 f"{100 * row['residual_gap']:.2f} | {100 * row['final_coverage']:.1f} % | "
                 f"{_number(row['median_length_ratio'], 2)} | "
                 f"{_number(row['median_swept_m2_per_m'], 1)} | "
@@ -302,7 +314,9 @@ def write_report(root: Path) -> Path:
     lines += [f"| {p} | {c} | {t} |" for p, c, t in timing_table(runs)]
     lines += ["", f"Distance to finish: the first d with RMSE(d) <= RMSE_LM(final) + "
               f"{FINISH_MARGIN:g} RMSE(0) (mean over the runs that reach it; 'never' if none); "
-              "saving = 1 - d_finish / d_LM. Path / straight line and new seabed per metre are "
+              "saving = 1 - d_finish / d_LM; against the adaptive lines (when the campaign has "
+              "them) 1 - d_finish / d_adaptive, d_adaptive being the adaptive pattern's length. "
+              "Path / straight line and new seabed per metre are "
               "medians over plans; 'least over 200 m' is the worst run's least new seabed per "
               "metre over any 200 m of path before 90 % coverage (from the checkpoints).", ""]
     report = root / "report.md"

@@ -20,6 +20,8 @@ from bathyplan.world.vehicle import DubinsPath, Pose
 if TYPE_CHECKING:
     import torch
 
+    from bathyplan.world.sonar import BeamStore
+
 
 @runtime_checkable
 class MapPosterior(Protocol):
@@ -72,6 +74,8 @@ class PlanningContext:
         deadline: ``time.perf_counter()`` value by which the plan must be ready (``inf``: no
             limit); set by the survey loop's clock from the time left on the current path.
         plan_index: how many plans came before this one.
+        beams: every beam recorded so far (a :class:`~bathyplan.world.sonar.BeamStore`, at the
+            estimated positions), or ``None``; read it, never change it.
     """
 
     start: Pose
@@ -82,6 +86,7 @@ class PlanningContext:
     map: MapPosterior | None = None
     deadline: float = math.inf
     plan_index: int = 0
+    beams: BeamStore | None = None
 
 
 @dataclass

@@ -20,6 +20,7 @@ from importlib import metadata
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
+from bathyplan.planners.adaptive import AdaptiveLinePlanner
 from bathyplan.planners.base import Planner
 from bathyplan.planners.bo import MyopicPlanner, NonMyopicPlanner
 from bathyplan.planners.lawnmower import LawnmowerPlanner
@@ -36,6 +37,11 @@ def _lawnmower(scenario: Scenario, config: RunConfig) -> Planner:
                             config.sonar.swath_factor, config.lawnmower)
 
 
+def _adaptive(scenario: Scenario, config: RunConfig) -> Planner:
+    return AdaptiveLinePlanner(scenario.bathymetry, scenario.area, config.vehicle,
+                               config.sonar.swath_factor, config.lawnmower)
+
+
 def _bo(kind: type[MyopicPlanner] | type[NonMyopicPlanner]) -> PlannerFactory:
     def factory(scenario: Scenario, config: RunConfig) -> Planner:
         swath = SwathModel(-config.vehicle.depth, config.sonar.swath_factor / 2)
@@ -47,6 +53,7 @@ def _bo(kind: type[MyopicPlanner] | type[NonMyopicPlanner]) -> PlannerFactory:
 
 _BUILT_IN: dict[str, PlannerFactory] = {
     "lawnmower": _lawnmower,
+    "adaptive": _adaptive,
     "myopic": _bo(MyopicPlanner),
     "nonmyopic": _bo(NonMyopicPlanner),
 }

@@ -155,7 +155,7 @@ def run_survey(
         context = PlanningContext(start=start_pose, area=scenario.area, distance=pings_done * ds,
                                   time=sim_time, remaining_budget=budget - pings_done * ds,
                                   map=map_snapshot() if map_snapshot else None,
-                                  deadline=deadline, plan_index=len(plans))
+                                  deadline=deadline, plan_index=len(plans), beams=store)
         plan = planner.plan(context)
         elapsed = time.perf_counter() - t0
         if plan is None:
