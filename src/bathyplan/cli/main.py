@@ -94,6 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="report.md, figures and summary.csv of a campaign")
     report.add_argument("campaign_dir", type=Path)
 
+    export = sub.add_parser("export", help="a run's paths as GeoJSON, a QGroundControl mission "
+                                           "or CSV, in WGS84")
+    export.add_argument("run_dir", type=Path)
+    export.add_argument("--format", default="geojson", help="geojson (default), qgc-plan or csv")
+    export.add_argument("--spacing", type=float, default=10.0,
+                        help="sample the paths every M metres (10)")
+    export.add_argument("--out", type=Path, help="file to write (default RUN_DIR/mission.EXT)")
+
     sub.add_parser("scenarios", help="list the named scenarios")
     return parser
 
@@ -222,6 +230,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from bathyplan.survey.export import export_run
+
+    out = export_run(args.run_dir, args.format, spacing=args.spacing, out=args.out)
+    print(f"bathyplan: wrote {out}")
+    return 0
+
+
 def cmd_scenarios(_: argparse.Namespace) -> int:
     for name, spec in NAMED_SCENARIOS.items():
         x0, x1, y0, y1 = spec.area
@@ -235,7 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate,
-                "campaign": cmd_campaign, "report": cmd_report}
+                "campaign": cmd_campaign, "report": cmd_report, "export": cmd_export}
     try:
         return commands[args.command](args)
     except BathyplanError as exc:
