@@ -102,6 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="sample the paths every M metres (10)")
     export.add_argument("--out", type=Path, help="file to write (default RUN_DIR/mission.EXT)")
 
+    animate = sub.add_parser("animate", help="a run's time-lapse GIF from its map checkpoints")
+    animate.add_argument("run_dir", type=Path)
+    animate.add_argument("--out", type=Path, help="GIF to write (default RUN_DIR/timelapse.gif)")
+
     sub.add_parser("scenarios", help="list the named scenarios")
     return parser
 
@@ -238,6 +242,14 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_animate(args: argparse.Namespace) -> int:
+    from bathyplan.survey.animation import animate_run
+
+    out, frames = animate_run(args.run_dir, out=args.out)
+    print(f"bathyplan: wrote {out} ({frames} frames, {out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 def cmd_scenarios(_: argparse.Namespace) -> int:
     for name, spec in NAMED_SCENARIOS.items():
         x0, x1, y0, y1 = spec.area
@@ -251,7 +263,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate,
-                "campaign": cmd_campaign, "report": cmd_report, "export": cmd_export}
+                "campaign": cmd_campaign, "report": cmd_report, "export": cmd_export,
+                "animate": cmd_animate}
     try:
         return commands[args.command](args)
     except BathyplanError as exc:

@@ -48,6 +48,20 @@ def load_run_scenario(run_dir: Path) -> tuple[Scenario, RunConfig]:
     return user_scenario(source, area, name=name), config
 
 
+def checkpoint_files(run_dir: Path) -> list[tuple[float, Path]]:
+    """The run's map checkpoints as (distance flown, file), in order.
+
+    Raises:
+        DataError: there is none.
+    """
+    checkpoints = sorted((float(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.pt")
+                         if (m := _CHECKPOINT.search(p.name)))
+    if not checkpoints:
+        raise DataError(f"{run_dir} has no map checkpoints (a run with --no-map, or "
+                        f"save_checkpoints = false)")
+    return checkpoints
+
+
 def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | None = None) -> Path:
     """Recompute RMSE(d) and the map diagnostics from the checkpoints at another stride.
 
@@ -57,10 +71,7 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
     if stride < 1 or every < 1:
         raise ConfigError("--stride and --every must be positive")
     scenario, config = load_run_scenario(run_dir)
-    checkpoints = sorted((float(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.pt")
-                         if (m := _CHECKPOINT.search(p.name)))
-    if not checkpoints:
-        raise DataError(f"{run_dir} has no map checkpoints")
+    checkpoints = checkpoint_files(run_dir)
     original = read_metrics(run_dir / "metrics.csv")
     evaluator = GroundTruthEvaluator(scenario, stride)
     online_map = scenario_map(scenario, config.map)
