@@ -203,8 +203,9 @@ def run_survey(
     total = expected_distance or cfg.budget
     bar = tqdm(total=round(total) if total else None, unit="m", disable=not progress,
                desc=f"{planner.name} survey", dynamic_ncols=True,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} m "
-                          "[{elapsed}<{remaining}{postfix}]")
+               bar_format=("{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} m "
+                           "[{elapsed}<{remaining}{postfix}]") if total else
+                          "{desc}: {n:.0f} m [{elapsed}{postfix}]")
     try:
         while True:
             remaining_on_path = current.length - s_on_path
