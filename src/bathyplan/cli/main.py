@@ -14,7 +14,6 @@ from typing import Any, NoReturn
 
 from bathyplan.config import RunConfig, check_value_type, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
-from bathyplan.planners.registry import available_planners
 from bathyplan.world.area import SurveyArea, parse_area
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -178,8 +177,7 @@ def cmd_survey(args: argparse.Namespace) -> int:
     config = _resolve_config(args, file_data)
     scenario = _resolve_scenario(args, file_data.get("scenario", {}), config.survey.seed)
     planner_name = args.planner or file_data.get("planner", {}).get("name", "lawnmower")
-    if not isinstance(planner_name, str) or planner_name not in available_planners():
-        make_planner(str(planner_name), scenario, config)  # its one-line error names the choices
+    # Refuses an unknown planner (naming the choices) and a run that makes no physical sense.
     checked_config(scenario, planner_name, config, with_map=not args.no_map)
     make_planner(planner_name, scenario, config)  # refuse bad planner settings before any work
     check_output_folder(args.out, args.overwrite)

@@ -264,7 +264,7 @@ def load_s102(path: str | Path) -> Bathymetry:
     rows = elevation.shape[0]
     transform = Affine(dx, 0.0, x0 - dx / 2, 0.0, -dy, y0 + (rows - 0.5) * dy)
     north_up = elevation[::-1].astype(np.float32)
-    if not (crs.is_projected and _metres_per_unit(crs) == 1.0 and abs(dx - dy) <= 1e-9 * dx):
+    if not (_in_ground_metres(crs) and abs(dx - dy) <= 1e-9 * dx):
         north_up, transform, crs = _resample_to_metres(north_up, transform, crs, path)
     cell = float(transform.a)
     origin_north = float(transform.f + transform.e * north_up.shape[0])
@@ -299,8 +299,7 @@ def load_geotiff(path: str | Path) -> Bathymetry:
               file=sys.stderr)
     aligned = transform.b == 0 and transform.d == 0 and transform.e < 0
     square = abs(abs(transform.a) - abs(transform.e)) <= 1e-9 * abs(transform.a)
-    metric = crs is None or (crs.is_projected and _metres_per_unit(crs) == 1.0
-                             and not _is_web_mercator(crs))
+    metric = crs is None or _in_ground_metres(crs)
     if not (aligned and square and metric):
         grid, transform, crs = _resample_to_metres(grid, transform, crs, path)
     elevation = grid[::-1]
@@ -315,6 +314,11 @@ def _metres_per_unit(crs) -> float | None:
         return float(crs.linear_units_factor[1])
     except Exception:  # rasterio raises CRSError for CRS without linear units (geographic)
         return None
+
+
+def _in_ground_metres(crs) -> bool:
+    """A projected CRS whose unit is the metre and whose metres are ground metres."""
+    return crs.is_projected and _metres_per_unit(crs) == 1.0 and not _is_web_mercator(crs)
 
 
 def _is_web_mercator(crs) -> bool:
@@ -355,8 +359,7 @@ def _resample_to_metres(grid: np.ndarray, transform, crs, path: Path):
 
     local = crs is None
     source_crs = CRS.from_epsg(32631) if local else crs  # any metric CRS: an affine resampling
-    metric = local or (crs.is_projected and _metres_per_unit(crs) == 1.0
-                       and not _is_web_mercator(crs))
+    metric = local or _in_ground_metres(crs)
     target_crs = source_crs if metric else _utm_of(crs, transform, grid.shape)
     rows, cols = grid.shape
     west, south, east, north = array_bounds(rows, cols, transform)
