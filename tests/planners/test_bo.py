@@ -16,6 +16,7 @@ from bathyplan.planners.settings import BOConfig
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
 from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.sonar import Beams, BeamStore
 from bathyplan.world.vehicle import DubinsPath
 
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,
@@ -49,8 +50,8 @@ def test_nonmyopic_survey_paths_stay_in_the_area_and_respect_the_turning_radius(
     assert plans[0]["outcome"] == "initial"
     assert {p["outcome"] for p in plans[1:]} <= {"full tree", "partial tree"}
     q = FAST_BO.q
-    # The root: q qUCB candidates plus the area-wide sigma maximum; each child expanded.
-    assert all(1 + q <= p["tree_nodes"] <= 1 + (q + 1) * (1 + q)
+    # Every node: q qUCB candidates plus up to two area-wide frontier points; each child expanded.
+    assert all(1 + q <= p["tree_nodes"] <= 1 + (q + 2) * (1 + q + 2)
                for p in plans[1:] if p["outcome"] == "full tree")
     radius = FAST_BO.exclusion_turning_radii * 10.0
     for p in plans[1:]:  # no viewpoint inside the excluded disc around the start
@@ -143,15 +144,18 @@ def _half_surveyed_posterior():
     x = rng.uniform(x0, 0.5 * (x0 + x1), 20_000)
     y = rng.uniform(y0, y1, 20_000)
     z = scenario.bathymetry.sample(x, y)
-    online.add_beams(x, y, z, np.full((len(x), 3), [0.01, 0.0, 0.01]))
+    omega = np.full((len(x), 3), [0.01, 0.0, 0.01])
+    online.add_beams(x, y, z, omega)
     online.train(300)
-    return scenario, online.snapshot()
+    beams = BeamStore()
+    beams.append(Beams(x, y, z, omega, np.column_stack([x, y]), np.arange(len(x))))
+    return scenario, online.snapshot(), beams
 
 
 @pytest.mark.parametrize("objective", ["ucb", "variance"])
 @pytest.mark.parametrize("planner_type", [bo.MyopicPlanner, bo.NonMyopicPlanner])
 def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective):
-    scenario, posterior = _half_surveyed_posterior()
+    scenario, posterior, beams = _half_surveyed_posterior()
     x0, y0, x1, _ = scenario.area.bounds
     mid = 0.5 * (x0 + x1)
     _, sigma = posterior.predict_relative(np.array([x0 + 30, x1 - 30]), np.array([y0 + 100] * 2))
@@ -160,14 +164,14 @@ def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective):
     planner = planner_type(scenario.area, bo.SwathModel(-1.0, 1.0), 10.0, config, seed=0)
     start = bo.Pose(mid - 40.0, y0 + 100.0, math.pi / 2)  # in the surveyed half, heading north
     context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,
-                              remaining_budget=math.inf, map=posterior)
+                              remaining_budget=math.inf, map=posterior, beams=beams)
     plan = planner.plan(context)
     assert plan.record["viewpoint"][0] > mid
     assert plan.record["layers"].get("tree", "ok") == "ok"
 
 
 def test_candidates_inside_the_excluded_disc_are_never_proposed():
-    scenario, posterior = _half_surveyed_posterior()
+    scenario, posterior, _ = _half_surveyed_posterior()
     _, y0, x1, _ = scenario.area.bounds
     # The vehicle in the unseen half: UCB is high right around it.
     centre = (x1 - 60.0, y0 + 100.0, 40.0)

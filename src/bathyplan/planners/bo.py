@@ -8,8 +8,15 @@ Geometry (docs/design.md, "Planners"): viewpoints within ``exclusion_turning_rad
 of a node are excluded from its search (a point there can only be reached by a loop); every tree
 edge is valued with the best of ``edge_headings`` arrival headings, which becomes the child's pose,
 and layer 2 starts its design from that heading, so the flown path is worth at least what the tree
-valued. The root searches the whole area (``root_whole_area``), and the nearest cell of maximal
-sigma is always one of its children, so no horizon box hides unmapped seabed.
+valued. The root searches the whole area (``root_whole_area``), and every node's candidates
+include the nearest point of maximal sigma in the whole area and the nearest centre of the
+densest unseen seabed, so no horizon box hides unmapped seabed.
+
+Coverage (``unswept_as_unseen``): the planners keep a :class:`~bathyplan.planners.swept.SweptCells`
+belief from the beams recorded so far (at their estimated positions), extended along each tree
+edge, and value seabed no beam has reached as unseen (relative sigma at least 1), so the gaps a
+stationary map interpolates across confidently are still worth a pass. The myopic planner picks,
+among its UCB optimum and those two frontier points, the one whose path is worth most per metre.
 
 Fail-safes (the paper's §III-D) catch only numerical failures
 (:data:`~bathyplan.planners.failsafe.NUMERICAL_FAILURES`), in order: ``partial tree`` (the anytime
@@ -24,10 +31,12 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
+from scipy.ndimage import uniform_filter
 
 from bathyplan.map.posterior import SparsePosterior
 from bathyplan.planners.acquisition import optimise_ucb
@@ -35,11 +44,13 @@ from bathyplan.planners.base import Plan, PlanningContext
 from bathyplan.planners.failsafe import NUMERICAL_FAILURES, PlanningFailure, describe
 from bathyplan.planners.heading import optimise_heading
 from bathyplan.planners.settings import BOConfig
+from bathyplan.planners.swept import SweptCells, effective_sigma
 from bathyplan.planners.tree import Expansion, Node, TreeSearch
 from bathyplan.planners.value import (
     PathValues,
     SwathModel,
     ValueSettings,
+    covered_points,
     mean_sigma_around,
     path_values,
     swath_points,
@@ -53,6 +64,14 @@ _SIGMA_GRID = 5.0  # m: spacing of the grid searched for the area-wide sigma max
 
 def _bearing(a: Pose, x: float, y: float) -> float:
     return math.atan2(y - a.y, x - a.x)
+
+
+@dataclass(frozen=True)
+class Belief:
+    """What a tree node knows: its map, and which seabed beams (real or fantasised) reached."""
+
+    posterior: SparsePosterior
+    swept: SweptCells | None = None
 
 
 class _BOPlanner:
@@ -77,6 +96,17 @@ class _BOPlanner:
         m = c.border_margin
         self._region = (x0 + m, y0 + m, x1 - m, y1 - m) if x1 - x0 > 2 * m and y1 - y0 > 2 * m \
             else (x0, y0, x1, y1)
+        self._swept = SweptCells.for_area(area, c.coverage_cell) if c.unswept_as_unseen else None
+        self._beams_seen = 0
+
+    def _update_swept(self, context: PlanningContext) -> None:
+        """Add the beams recorded since the last plan to the coverage belief."""
+        beams = context.beams
+        if self._swept is None or beams is None or len(beams) <= self._beams_seen:
+            return
+        new = slice(self._beams_seen, len(beams))
+        self._swept.add(beams.field("x")[new], beams.field("y")[new])
+        self._beams_seen = len(beams)
 
     # --- regions and values -------------------------------------------------------------
     def horizon_bounds(self, pose: Pose, root: bool = False) -> np.ndarray:
@@ -99,9 +129,9 @@ class _BOPlanner:
         yaw = _bearing(start, x, y) if heading is None else heading
         return DubinsPath([start, Pose(float(x), float(y), float(yaw))], self.turning_radius)
 
-    def _values(self, posterior: SparsePosterior, paths: list[DubinsPath]) -> PathValues:
-        return path_values(posterior, paths, self.swath, self.value_settings, allowed=self.area,
-                           margin=self.config.path_margin)
+    def _values(self, belief: Belief, paths: list[DubinsPath]) -> PathValues:
+        return path_values(belief.posterior, paths, self.swath, self.value_settings,
+                           allowed=self.area, margin=self.config.path_margin, swept=belief.swept)
 
     def _score(self, values: PathValues) -> np.ndarray:
         """Layer-2 objective: value per metre, minus a penalty for leaving the area."""
@@ -110,27 +140,35 @@ class _BOPlanner:
     def _seed(self) -> int:
         return int(self._rng.integers(0, 2**31 - 1))
 
-    def _sigma_maximum(self, posterior: SparsePosterior, pose: Pose) -> np.ndarray | None:
-        """The nearest point of (near-)maximal sigma in the region, outside the excluded disc."""
+    def _frontier(self, belief: Belief, pose: Pose) -> np.ndarray:
+        """Up to two points outside the excluded disc, from a grid over the whole region: the
+        nearest point of (near-)maximal sigma, and the nearest point of (near-)maximal mean sigma
+        within the rollout radius (the centre of the densest unseen seabed). (k, 2), k <= 2."""
         rx0, ry0, rx1, ry1 = self._region
         xs = np.arange(rx0, rx1 + 1e-9, _SIGMA_GRID)
         ys = np.arange(ry0, ry1 + 1e-9, _SIGMA_GRID)
-        xx, yy = (a.ravel() for a in np.meshgrid(xs, ys))
+        xx, yy = np.meshgrid(xs, ys)
+        _, sigma = belief.posterior.predict_relative(xx, yy)
+        sigma = effective_sigma(belief.swept, xx, yy, sigma)
+        width = round(2 * self.config.rollout_radius / _SIGMA_GRID) | 1
+        dense = uniform_filter(sigma, size=width, mode="nearest")
         distance = np.hypot(xx - pose.x, yy - pose.y)
         keep = distance >= self.exclusion_radius
-        if not keep.any():
-            return None
-        _, sigma = posterior.predict_relative(xx[keep], yy[keep])
-        best = sigma >= sigma.max() - 0.02
-        k = int(np.argmin(np.where(best, distance[keep], np.inf)))
-        return np.array([xx[keep][k], yy[keep][k]])
+        points = []
+        for field in (sigma, dense):
+            if not keep.any():
+                break
+            best = keep & (field >= field[keep].max() - 0.02)
+            k = np.unravel_index(int(np.argmin(np.where(best, distance, np.inf))), xx.shape)
+            points.append([xx[k], yy[k]])
+        return np.unique(np.array(points, dtype=np.float64).reshape(-1, 2), axis=0)
 
     # --- layer 2 ------------------------------------------------------------------------
-    def _heading(self, posterior: SparsePosterior, start: Pose, x: float, y: float,
+    def _heading(self, belief: Belief, start: Pose, x: float, y: float,
                  first: float | None) -> tuple[float, dict[str, Any]]:
         def objective(thetas: np.ndarray) -> np.ndarray:
             paths = [self._edge(start, x, y, float(t)) for t in thetas]
-            return self._score(self._values(posterior, paths))
+            return self._score(self._values(belief, paths))
 
         c = self.config
         offset = _bearing(start, x, y) if first is None else first
@@ -178,9 +216,13 @@ class _BOPlanner:
             return self._plan(context)
 
     def _plan(self, context: PlanningContext) -> Plan:
+        self._update_swept(context)
         posterior = context.map
         if posterior is None:
             return self._initial_plan(context)
+        # Without the beams there is no coverage belief (not an empty one: that would make all
+        # surveyed seabed look unseen).
+        belief = Belief(posterior, self._swept if context.beams is not None else None)
         t_start = time.perf_counter()
         deadline = context.deadline
         start = context.start
@@ -210,7 +252,7 @@ class _BOPlanner:
                 try:
                     tree = TreeSearch(self._expand, self._condition, c.max_depth,
                                       c.exploration, c.gamma)
-                    result = tree.search(start, posterior, deadline)
+                    result = tree.search(start, belief, deadline)
                     timing["optimise_q_s"] = result.optimise_s
                     timing["condition_q_s"] = result.condition_s
                     nodes = result.nodes
@@ -228,6 +270,9 @@ class _BOPlanner:
         if viewpoint is None and myopic_xy is not None:
             viewpoint = myopic_xy
             outcome = "myopic" if not self.use_tree else "myopic fallback"
+            if not self.use_tree:
+                viewpoint, tree_heading, record["myopic_choice"] = self._myopic_choice(
+                    belief, start, myopic_xy)
         if viewpoint is None:
             viewpoint = self._random_viewpoint(start)
             outcome = "random fallback"
@@ -237,7 +282,7 @@ class _BOPlanner:
         heading = None
         if time.perf_counter() < deadline:
             try:
-                heading, info = self._heading(posterior, start, x, y, tree_heading)
+                heading, info = self._heading(belief, start, x, y, tree_heading)
                 record.update(info)
                 layers["heading"] = "ok"
             except NUMERICAL_FAILURES as exc:
@@ -261,34 +306,40 @@ class _BOPlanner:
         return Plan(path, record)
 
     # --- tree callbacks -----------------------------------------------------------------
+    def _myopic_choice(self, belief: Belief, start: Pose, ucb_optimum: np.ndarray
+                       ) -> tuple[np.ndarray, float, str]:
+        """Among the UCB optimum and the frontier points, the one whose best edge is worth most
+        per metre: (viewpoint, arrival heading, which one)."""
+        frontier = self._frontier(belief, start)
+        candidates = np.vstack([ucb_optimum[None], frontier])
+        poses, values = self._best_edges(belief, start, candidates)
+        k = int(np.argmax(self._score(values)))
+        return candidates[k], poses[k].yaw, "ucb optimum" if k == 0 else "frontier"
+
     def _expand(self, node: Node) -> Expansion:
-        posterior = node.posterior
-        assert posterior is not None
+        belief: Belief = node.belief
         c = self.config
         root = node.depth == 0
-        candidates, _ = optimise_ucb(posterior, self.horizon_bounds(node.pose, root), c.beta, c.q,
-                                     self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
-                                     c.mc_samples, exclude=self._exclusion(node.pose))
-        if root and c.root_whole_area:
-            frontier = self._sigma_maximum(posterior, node.pose)
-            if frontier is not None:
-                candidates = np.vstack([candidates, frontier[None]])
+        candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),
+                                     c.beta, c.q, self._seed(), c.num_restarts, c.raw_samples,
+                                     c.maxiter, c.mc_samples, exclude=self._exclusion(node.pose))
+        if c.root_whole_area:
+            candidates = np.vstack([candidates, self._frontier(belief, node.pose)])
         if len(candidates) == 0:
             return Expansion([], np.zeros(0), np.zeros(0))
-        poses, values = self._best_edges(posterior, node.pose, candidates)
+        poses, values = self._best_edges(belief, node.pose, candidates)
         # Value per metre over the swath width: the mean objective swept, comparable with the
         # rollout (the expected objective around the child).
-        rewards = values.per_metre / self._nominal_width(posterior, candidates) \
+        rewards = values.per_metre / self._nominal_width(belief.posterior, candidates) \
             - _OUTSIDE_PENALTY * values.outside
+        power = 1 if c.objective == "ucb" else 2
+        rollouts = mean_sigma_around(belief.posterior, candidates, c.rollout_radius,
+                                     c.rollout_samples, self._rng, power, belief.swept)
         if c.objective == "ucb":
-            rollouts = math.sqrt(c.beta) * mean_sigma_around(
-                posterior, candidates, c.rollout_radius, c.rollout_samples, self._rng)
-        else:
-            rollouts = mean_sigma_around(posterior, candidates, c.rollout_radius,
-                                         c.rollout_samples, self._rng, power=2)
+            rollouts = math.sqrt(c.beta) * rollouts
         return Expansion(poses, rewards, rollouts)
 
-    def _best_edges(self, posterior: SparsePosterior, start: Pose, candidates: np.ndarray
+    def _best_edges(self, belief: Belief, start: Pose, candidates: np.ndarray
                     ) -> tuple[list[Pose], PathValues]:
         """Each candidate's edge at the best of ``edge_headings`` arrival headings."""
         k = self.config.edge_headings
@@ -297,25 +348,29 @@ class _BOPlanner:
             bearing = _bearing(start, float(cx), float(cy))
             for theta in wrap_angle(bearing + 2 * math.pi * np.arange(k) / k):
                 paths.append(self._edge(start, float(cx), float(cy), float(theta)))
-        values = self._values(posterior, paths)
+        values = self._values(belief, paths)
         score = self._score(values).reshape(len(candidates), k)
         best = np.argmax(score, axis=1) + k * np.arange(len(candidates))
         chosen = PathValues(values.value[best], values.length[best], values.outside[best],
-                            values.swept[best])
+                            values.swept[best], None if values.new is None else values.new[best])
         return [paths[i].end for i in best], chosen
 
     def _nominal_width(self, posterior: SparsePosterior, points: np.ndarray) -> float:
         half = self.swath.half_width(posterior, points[:, 0], points[:, 1])
         return float(2 * np.mean(half))
 
-    def _condition(self, parent: Node, child: Node) -> SparsePosterior:
-        posterior = parent.posterior
-        assert posterior is not None
+    def _condition(self, parent: Node, child: Node) -> Belief:
+        belief: Belief = parent.belief
+        posterior = belief.posterior
         path = DubinsPath([parent.pose, child.pose], self.turning_radius)
         points = swath_points(posterior, path, self.swath, self.config.fantasy_step,
                               self.config.fantasy_across)
         mean, _ = posterior.predict_standardised(points[:, 0], points[:, 1])
-        return posterior.condition(points[:, 0], points[:, 1], mean)
+        swept = belief.swept
+        if swept is not None:
+            cover = covered_points(posterior, path, self.swath, swept.cell)
+            swept = swept.with_points(cover[:, 0], cover[:, 1])
+        return Belief(posterior.condition(points[:, 0], points[:, 1], mean), swept)
 
 
 class MyopicPlanner(_BOPlanner):

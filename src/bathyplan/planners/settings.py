@@ -21,7 +21,12 @@ class BOConfig:
         max_depth: deepest tree level (paper: 2).
         horizon_radius: half-width of a non-root node's search box, m.
         root_whole_area: the root's candidates come from the whole search region (not only its
-            horizon box), and the nearest cell of area-wide maximum sigma is always among them.
+            horizon box), and every node's include the nearest point of area-wide maximum
+            sigma and the nearest centre of the densest unseen seabed.
+        unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
+            least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
+        coverage_cell: side of the cells of that coverage belief, m; ``value_cell`` must be a
+            whole multiple of it.
         border_margin: the search region is the survey area shrunk by this, m.
         path_margin: a path leaving the area by more than this is penalised, m.
         exclusion_turning_radii: viewpoints closer than this many turning radii to a node's pose
@@ -44,6 +49,8 @@ class BOConfig:
     max_depth: int = 2
     horizon_radius: float = 60.0
     root_whole_area: bool = True
+    unswept_as_unseen: bool = True
+    coverage_cell: float = 1.0
     border_margin: float = 10.0
     path_margin: float = 20.0
     exclusion_turning_radii: float = 3.0
@@ -71,9 +78,13 @@ class BOConfig:
             if not isinstance(value, int) or value < (0 if name == "max_depth" else 1):
                 raise ConfigError(f"BOConfig.{name} must be a positive integer, got {value!r}")
         for name in ("beta", "horizon_radius", "value_step", "fantasy_step", "rollout_radius",
-                     "exclusion_turning_radii", "value_cell"):
+                     "exclusion_turning_radii", "value_cell", "coverage_cell"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"BOConfig.{name} must be positive")
+        ratio = self.value_cell / self.coverage_cell
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ConfigError(f"BOConfig.value_cell ({self.value_cell}) must be a whole multiple "
+                              f"of coverage_cell ({self.coverage_cell})")
         if self.objective not in ("ucb", "variance"):
             raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "
                               f"{self.objective!r}")

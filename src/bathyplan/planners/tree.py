@@ -4,9 +4,10 @@ Nodes are viewpoints. Expanding a node optimises one qUCB batch on that node's m
 horizon region: the q candidates become its children, each with the edge reward (value per metre
 of the Dubins path from the node, on the node's map) and a rollout value (sqrt(beta) E[sigma]
 around the child, also on the node's map, so no conditioning is needed to create children). A
-node's own map is made only when it is expanded: its parent's map conditioned on MBES data
-fantasised along the edge (the posterior mean as observations), so there is one map per expanded
-node and never one per candidate.
+node's own belief (its map, and which seabed its path has swept) is made only when it is
+expanded: its parent's conditioned on MBES data fantasised along the edge (the posterior mean as
+observations), so there is one belief per expanded node and never one per candidate. The search
+itself never looks inside a belief; the planner's callbacks do.
 
 Selection is flat UCT on rewards normalised over the tree (exploration constant c), the backup
 is the maximum (a node's value is the best ``reward + gamma x value`` among its children, or its
@@ -20,10 +21,10 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from bathyplan.map.posterior import SparsePosterior
 from bathyplan.world.vehicle import Pose
 
 
@@ -39,7 +40,7 @@ class Node:
     value: float = 0.0
     visits: int = 1
     children: list[Node] = field(default_factory=list)
-    posterior: SparsePosterior | None = None
+    belief: Any = None
     expanded: bool = False
 
     def backed_up(self, gamma: float) -> float:
@@ -80,8 +81,8 @@ class TreeSearch:
     """Flat-UCT tree search with a maximum backup.
 
     Args:
-        expand: ``expand(node) -> Expansion`` (optimises the q candidates on ``node.posterior``).
-        condition: ``condition(parent, child) -> SparsePosterior``: the child's map.
+        expand: ``expand(node) -> Expansion`` (optimises the q candidates on ``node.belief``).
+        condition: ``condition(parent, child) -> belief``: the child's belief.
         max_depth: deepest level of nodes (the root is depth 0).
         exploration: UCT constant on normalised values.
         gamma: discount of the backup.
@@ -90,7 +91,7 @@ class TreeSearch:
     def __init__(
         self,
         expand: Callable[[Node], Expansion],
-        condition: Callable[[Node, Node], SparsePosterior],
+        condition: Callable[[Node, Node], Any],
         max_depth: int = 2,
         exploration: float = 12.0,
         gamma: float = 0.9,
@@ -101,10 +102,9 @@ class TreeSearch:
         self.exploration = exploration
         self.gamma = gamma
 
-    def search(self, root_pose: Pose, root_posterior: SparsePosterior, deadline: float
-               ) -> TreeResult:
+    def search(self, root_pose: Pose, root_belief: Any, deadline: float) -> TreeResult:
         """Search until ``deadline`` (a ``time.perf_counter()`` value) or completion."""
-        root = Node(root_pose, 0, posterior=root_posterior)
+        root = Node(root_pose, 0, belief=root_belief)
         nodes, expansions = 1, 0
         optimise_s = condition_s = 0.0
         complete = False
@@ -113,9 +113,9 @@ class TreeSearch:
             if leaf is None:
                 complete = True
                 break
-            if leaf.posterior is None:
+            if leaf.belief is None:
                 t0 = time.perf_counter()
-                leaf.posterior = self.condition_fn(leaf.parent, leaf)  # type: ignore[arg-type]
+                leaf.belief = self.condition_fn(leaf.parent, leaf)  # type: ignore[arg-type]
                 condition_s += time.perf_counter() - t0
                 if time.perf_counter() >= deadline:
                     break

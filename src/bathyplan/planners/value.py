@@ -19,6 +19,10 @@ Objectives (``[bo] objective``), both in the map's relative units (unseen seabed
   the map infers beside its swath. So a loop, whose swaths overlap their own neighbourhood, is
   worth less per metre than a straight line over the same unseen seabed, while under ``ucb``
   (which counts swept cells only) the two are worth the same.
+
+With a coverage belief (:class:`~bathyplan.planners.swept.SweptCells`), both objectives take a
+cell no beam has reached as unseen seabed (relative sigma at least 1), so a gap between swaths
+is worth what unsurveyed seabed is, whatever the map's interpolation across it says.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bathyplan.map.posterior import SparsePosterior
+from bathyplan.planners.swept import SweptCells, effective_sigma
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.sonar import starboard
 from bathyplan.world.vehicle import DubinsPath
@@ -89,12 +94,14 @@ class PathValues:
         length: (n,) path lengths, m.
         outside: (n,) share of each path's poses outside the allowed region.
         swept: (n,) distinct seabed swept, m^2.
+        new: (n,) of it, seabed no beam has reached yet, m^2 (``None`` without a coverage belief).
     """
 
     value: np.ndarray
     length: np.ndarray
     outside: np.ndarray
     swept: np.ndarray
+    new: np.ndarray | None = None
 
     @property
     def per_metre(self) -> np.ndarray:
@@ -127,6 +134,14 @@ def _swath(posterior: SparsePosterior, pose: np.ndarray, swath: SwathModel, acro
     return pose[:, None, :2] + offset  # (n_pose, across, 2)
 
 
+def covered_points(posterior: SparsePosterior, path: DubinsPath, swath: SwathModel,
+                   cell: float) -> np.ndarray:
+    """Points at most half a cell apart along and across the path's swath, so every cell of
+    side ``cell`` the swath covers holds one. (n, 2)."""
+    pose = path.sample_every(0.5 * cell)
+    return _swath(posterior, pose, swath, 2, 0.5 * cell).reshape(-1, 2)
+
+
 def path_values(
     posterior: SparsePosterior,
     paths: Sequence[DubinsPath],
@@ -134,6 +149,7 @@ def path_values(
     settings: ValueSettings,
     allowed: SurveyArea | None = None,
     margin: float = 0.0,
+    swept: SweptCells | None = None,
 ) -> PathValues:
     """V for each path, vectorised over all paths (one prediction for all their cells).
 
@@ -143,6 +159,7 @@ def path_values(
         swath: sonar geometry.
         settings: objective and sampling.
         allowed: region the path should stay in (the survey area), with ``margin`` m around it.
+        swept: the cells beams have reached; the others count as unseen seabed.
     """
     # Points at most half a cell apart along and across: every cell under the swath is hit
     # whatever the sampling phase, so a second pass over the same seabed finds no new cell.
@@ -174,14 +191,15 @@ def path_values(
         unique_cells = np.column_stack([unique_code // span[1] + low[0], unique_code % span[1] + low[1]])
         centres = (unique_cells + 0.5) * settings.cell
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
+        sigma = effective_sigma(swept, centres[:, 0], centres[:, 1], sigma, settings.cell)
         per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
         value = np.bincount(keys[:, 0], weights=per_cell * area, minlength=n)
     elif settings.objective == "variance":
-        value = np.array([_variance_reduction(posterior, path, swath, settings)
+        value = np.array([_variance_reduction(posterior, path, swath, settings, swept)
                           for path in paths])
     else:
         raise ValueError(f"unknown objective {settings.objective!r}; expected one of {OBJECTIVES}")
-    swept = np.bincount(keys[:, 0], minlength=n) * area
+    swept_area = np.bincount(keys[:, 0], minlength=n) * area
     length = np.array([p.length for p in paths])
     if allowed is not None:
         x0, y0, x1, y1 = allowed.bounds
@@ -191,13 +209,19 @@ def path_values(
             np.bincount(who, minlength=n), 1)
     else:
         outside = np.zeros(n)
-    return PathValues(value, length, outside, swept.astype(float))
+    new_area = None
+    if swept is not None:
+        centres = (keys[:, 1:] + 0.5) * settings.cell
+        unswept = swept.unswept_fraction(centres[:, 0], centres[:, 1], settings.cell)
+        new_area = np.bincount(keys[:, 0], weights=unswept, minlength=n) * area
+    return PathValues(value, length, outside, swept_area.astype(float), new_area)
 
 
 def _variance_reduction(posterior: SparsePosterior, path: DubinsPath, swath: SwathModel,
-                        settings: ValueSettings) -> float:
+                        settings: ValueSettings, swept: SweptCells | None = None) -> float:
     """Integrated reduction of sigma_rel^2 (m^2) when the path's swath is observed: over a grid of
-    ``2 x cell`` metres covering the swath grown by one lengthscale."""
+    ``2 x cell`` metres covering the swath grown by one lengthscale. With ``swept``, a cell no
+    beam has reached keeps sigma 1 until the path's own swath reaches it."""
     observed = swath_points(posterior, path, swath, settings.fantasy_step, settings.fantasy_across)
     after = posterior.condition(observed[:, 0], observed[:, 1], np.zeros(len(observed)))
     reach = posterior.lengthscale * posterior.scale
@@ -208,18 +232,24 @@ def _variance_reduction(posterior: SparsePosterior, path: DubinsPath, swath: Swa
                          np.arange(lo[1], hi[1], spacing) + 0.5 * spacing)
     _, before = posterior.predict_relative(xx, yy)
     _, remaining = after.predict_relative(xx, yy)
+    if swept is not None:
+        before = swept.effective_sigma(xx, yy, before, spacing)
+        cover = covered_points(posterior, path, swath, swept.cell)
+        remaining = swept.with_points(cover[:, 0], cover[:, 1]).effective_sigma(
+            xx, yy, remaining, spacing)
     return float(np.clip(before**2 - remaining**2, 0.0, None).sum() * spacing**2)
 
 
 def mean_sigma_around(
     posterior: SparsePosterior, centres: np.ndarray, radius: float, samples: int,
-    rng: np.random.Generator, power: int = 1,
+    rng: np.random.Generator, power: int = 1, swept: SweptCells | None = None,
 ) -> np.ndarray:
     """Rollout value: E[sigma_rel(X)^power] for X uniform in a disc around each centre.
 
     Args:
         centres: (n, 2) local points.
         power: 1 for the UCB objective (sigma), 2 for the variance objective.
+        swept: the cells beams have reached; the others count as unseen seabed.
 
     Returns:
         (n,) mean relative sigma (or variance).
@@ -229,4 +259,5 @@ def mean_sigma_around(
     x = centres[:, 0:1] + r * np.cos(a)
     y = centres[:, 1:2] + r * np.sin(a)
     _, sigma = posterior.predict_relative(x, y)
+    sigma = effective_sigma(swept, x, y, sigma)
     return (sigma**power).mean(axis=1)

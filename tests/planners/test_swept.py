@@ -1,0 +1,63 @@
+import math
+
+import numpy as np
+
+from bathyplan.map.svgp import MapConfig
+from bathyplan.planners.swept import SweptCells
+from bathyplan.planners.value import SwathModel, ValueSettings, covered_points, path_values
+from bathyplan.survey.mapping import scenario_map
+from bathyplan.world.area import SurveyArea
+from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.vehicle import DubinsPath, Pose
+
+
+def test_cells_outside_the_area_count_as_swept_and_beams_mark_their_cells():
+    area = SurveyArea(((0.0, 0.0), (40.0, 0.0), (0.0, 40.0)))  # a triangle
+    swept = SweptCells.for_area(area, 4.0)
+    assert swept.swept(np.array([38.0]), np.array([38.0]))[0]  # outside the triangle
+    assert swept.swept(np.array([-100.0]), np.array([5.0]))[0]  # outside the grid
+    assert not swept.swept(np.array([5.0]), np.array([5.0]))[0]
+    grown = swept.with_points(np.array([5.0]), np.array([5.0]))
+    assert grown.swept(np.array([7.9]), np.array([4.1]))[0]  # the same 4 m cell
+    assert not grown.swept(np.array([8.1]), np.array([5.0]))[0]
+    assert not swept.swept(np.array([5.0]), np.array([5.0]))[0]  # the original is untouched
+    half = SweptCells.for_area(SurveyArea.rectangle(0.0, 8.0, 0.0, 8.0), 1.0)
+    half.add(np.arange(4) + 0.5, np.full(4, 0.5))  # one row of four 1 m cells
+    assert half.unswept_fraction(np.array([1.0]), np.array([1.0]), 4.0)[0] == 0.75
+    sigma = np.array([0.2, 0.2])
+    assert grown.effective_sigma(np.array([5.0, 9.0]), np.array([5.0, 5.0]), sigma).tolist() \
+        == [0.2, 1.0]
+
+
+def test_a_gap_the_map_interpolates_across_is_worth_what_unseen_seabed_is():
+    """Beams on both sides of a 24 m gap: the map's sigma in it is well under the prior's, but
+    with the coverage belief a pass along the gap is worth what a pass over unseen seabed is."""
+    scenario = load_scenario("synthetic")
+    x0, y0, x1, y1 = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(x0, x1, 40_000)
+    y = rng.uniform(y0, y1, 40_000)
+    gap = np.abs(x - 0.5 * (x0 + x1)) < 12.0
+    x, y = x[~gap], y[~gap]
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.full((len(x), 3), [0.01, 0, 0.01]))
+    online.train(200)
+    posterior = online.snapshot()
+    swept = SweptCells.for_area(scenario.area, 1.0)
+    swept.add(x, y)
+    mid = 0.5 * (x0 + x1)
+    path = DubinsPath([Pose(mid, y0 + 40.0, math.pi / 2), Pose(mid, y0 + 140.0, math.pi / 2)], 10.0)
+    swath = SwathModel(-1.0, 0.5)  # half-width 8 m or less: inside the gap
+    _, sigma = posterior.predict_relative(np.array([mid]), np.array([y0 + 90.0]))
+    assert sigma[0] < 0.8  # the map interpolates across the gap
+    settings = ValueSettings(beta=100.0)
+    without = path_values(posterior, [path], swath, settings)
+    with_belief = path_values(posterior, [path], swath, settings, swept=swept)
+    assert with_belief.mean_objective[0] > 9.0 > without.mean_objective[0] + 1.5
+    assert with_belief.new[0] > 0.9 * with_belief.swept[0]
+    # Once swept, the gap is worth about what the map says again: only the parts of the 4 m
+    # value cells on the swath's edges that the swath itself does not reach stay new.
+    cover = covered_points(posterior, path, swath, 1.0)
+    after = path_values(posterior, [path], swath, settings, swept=swept.with_points(*cover.T))
+    assert after.new[0] < 0.15 * with_belief.new[0]
+    assert after.value[0] < 0.5 * with_belief.value[0]
