@@ -31,6 +31,7 @@ from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.registry import make_planner
 from bathyplan.planners.value import swath_points
+from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, scenario_map
 from bathyplan.world.scenarios import load_scenario
@@ -56,8 +57,8 @@ def main() -> None:
     config = RunConfig().replace("survey", budget=args.warmup)
     online = scenario_map(scenario, MapConfig(), seed=0)
     mapper = SurveyMapper(scenario, online, MetricsConfig(interval=1e9, stride=8))
-    run_survey(scenario, make_planner("lawnmower", scenario, config), config,
-               observers=[mapper])
+    run_survey(scenario, LiveSession(scenario.area, make_planner("lawnmower", scenario, config),
+                                     online), config, observers=[mapper])
     posterior = online.snapshot()
     planner = make_planner("nonmyopic", scenario, config)
 

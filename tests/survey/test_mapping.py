@@ -8,6 +8,7 @@ from bathyplan.cli.main import main
 from bathyplan.config import MetricsConfig
 from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.planners.registry import make_planner
+from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map
 from bathyplan.survey.outputs import write_map_products
@@ -21,9 +22,9 @@ def _mapped_survey(config, name="synthetic", **metric_changes):
     online = scenario_map(scenario, SMALL_MAP, seed=0)
     metrics = MetricsConfig(interval=200.0, stride=4, save_checkpoints=False, **metric_changes)
     mapper = SurveyMapper(scenario, online, metrics)
-    result = run_survey(scenario, make_planner("lawnmower", scenario, config), config,
-                        observers=[mapper], stop_every=metrics.interval,
-                        map_snapshot=online.snapshot)
+    session = LiveSession(scenario.area, make_planner("lawnmower", scenario, config), online)
+    result = run_survey(scenario, session, config, observers=[mapper],
+                        stop_every=metrics.interval)
     mapper.finish(result.distance, result.duration, result.coverage)
     return scenario, result, mapper
 
@@ -87,9 +88,9 @@ def test_sigma_tells_surveyed_from_unsurveyed_seabed_after_a_third_of_the_lines(
                                               steps_per_second=2.0), seed=0)
     metrics = MetricsConfig(interval=100.0, stride=4, save_checkpoints=False)
     mapper = SurveyMapper(scenario, online, metrics)
-    result = run_survey(scenario, make_planner("lawnmower", scenario, config), config,
-                        observers=[mapper], stop_every=metrics.interval,
-                        map_snapshot=online.snapshot)
+    session = LiveSession(scenario.area, make_planner("lawnmower", scenario, config), online)
+    result = run_survey(scenario, session, config, observers=[mapper],
+                        stop_every=metrics.interval)
     mapper.finish(result.distance, result.duration, result.coverage)
     last = mapper.rows[-1]
     assert last.inducing_inside >= 0.95

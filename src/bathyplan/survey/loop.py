@@ -6,6 +6,13 @@ navigation drift, casts the pings against the ground truth from the true poses a
 beams. When less than ``replan_distance`` of path remains it asks the planner for the next path,
 which starts at the end pose of the current one, so the vehicle never stops and the path has no
 gap. The survey ends when the planner has no more paths or the distance budget is spent.
+
+The planner, the map and the beams sit in a :class:`~bathyplan.survey.live.LiveSession`, the
+object a real vehicle would talk to; the loop plays the vehicle. After each chunk it hands the
+session the chunk's beams, calls the observers' ``before_training`` (if they have one), has the
+session train the map for the chunk's duration, then calls the observers. ``chunks.csv`` (when
+``chunk_log`` is given) records each chunk's end, so a replay through a session can feed the
+same beams in the same batches (``examples/replay_run.py``).
 """
 
 from __future__ import annotations
@@ -22,8 +29,9 @@ import numpy as np
 from tqdm import tqdm
 
 from bathyplan.config import RunConfig
-from bathyplan.planners.base import Planner, PlanningContext
+from bathyplan.planners.base import Planner
 from bathyplan.survey.coverage import CoverageTracker
+from bathyplan.survey.live import LiveSession, fixed_clock_deadline
 from bathyplan.world.navigation import DriftSimulator
 from bathyplan.world.scenarios import Scenario
 from bathyplan.world.sonar import Beams, BeamStore, Multibeam
@@ -96,30 +104,33 @@ class _TrajectoryLog:
                 for name, parts in self.rows.items()}
 
 
+CHUNK_FIELDS = ("pings_end", "beams_end", "duration_s")
+
+
 def run_survey(
     scenario: Scenario,
-    planner: Planner,
+    planner: Planner | LiveSession,
     config: RunConfig,
     progress: bool = False,
     expected_distance: float | None = None,
     observers: list[Callable[[ChunkEvent], None]] | None = None,
     stop_every: float | None = None,
-    map_snapshot: Callable[[], Any] | None = None,
     plan_log: Path | None = None,
+    chunk_log: Path | None = None,
 ) -> SurveyResult:
     """Simulate a survey.
 
     Args:
         scenario: seabed, area and start pose.
-        planner: proposes the paths.
+        planner: proposes the paths: a session (with its map), or a planner that needs none.
         config: vehicle, sonar, drift and loop settings; ``config.survey.seed`` seeds everything.
         progress: show a progress bar on stderr.
         expected_distance: the progress bar's total, m (default: the budget, if any).
         observers: called after every chunk of pings with its :class:`ChunkEvent`.
         stop_every: chunks end at every multiple of this distance (m), so that observers see
             the survey exactly at those distances (metric checkpoints).
-        map_snapshot: returns the frozen map handed to the planner with each request.
         plan_log: a JSON-lines file that each plan's record is appended to as it is made.
+        chunk_log: a CSV file of each chunk's end (:data:`CHUNK_FIELDS`), for replays.
 
     Returns:
         The survey's trajectories, beams, plans and summary numbers.
@@ -134,9 +145,11 @@ def run_survey(
     chunk_pings = max(1, round(cfg.chunk_duration * config.sonar.ping_rate))
     trajectory_stride = max(1, round(config.sonar.ping_rate / cfg.trajectory_rate))
 
+    session = planner if isinstance(planner, LiveSession) else LiveSession(scenario.area, planner)
+    planner = session.planner
     drift = DriftSimulator(config.navigation, config.vehicle.speed, rng)
     sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth, rng)
-    store = BeamStore()
+    store = session.beams
     coverage = CoverageTracker(scenario.bathymetry, scenario.area, ds)
     log = _TrajectoryLog()
     plans: list[dict[str, Any]] = []
@@ -151,12 +164,9 @@ def run_survey(
         if cfg.clock == "wall":
             deadline = t0 + time_available / cfg.hardware_factor
         else:
-            deadline = t0 if cfg.fixed_plan_time > time_available else math.inf
-        context = PlanningContext(start=start_pose, area=scenario.area, distance=pings_done * ds,
-                                  time=sim_time, remaining_budget=budget - pings_done * ds,
-                                  map=map_snapshot() if map_snapshot else None,
-                                  deadline=deadline, plan_index=len(plans), beams=store)
-        plan = planner.plan(context)
+            deadline = fixed_clock_deadline(time_available, cfg.fixed_plan_time)
+        plan = session.next_path(start_pose, deadline, distance=pings_done * ds, time_s=sim_time,
+                                 remaining_budget=budget - pings_done * ds)
         elapsed = time.perf_counter() - t0
         if plan is None:
             return None
@@ -206,6 +216,9 @@ def run_survey(
                bar_format=("{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} m "
                            "[{elapsed}<{remaining}{postfix}]") if total else
                           "{desc}: {n:.0f} m [{elapsed}{postfix}]")
+    chunk_file = chunk_log.open("w") if chunk_log is not None else None
+    if chunk_file is not None:
+        chunk_file.write(",".join(CHUNK_FIELDS) + "\n")
     try:
         while True:
             remaining_on_path = current.length - s_on_path
@@ -234,7 +247,7 @@ def run_survey(
             s = s_on_path + ds * np.arange(n)
             navigation = drift.propagate(current.sample(s), dt)
             beams = sonar.ping(navigation)
-            store.append(beams)
+            session.add_beams(beams.x, beams.y, beams.z, beams.omega)
             coverage.add(beams.true_xy, beams.pings)
 
             ping_ids = pings_done + np.arange(n)
@@ -254,7 +267,13 @@ def run_survey(
             s_on_path += n * ds
             event = ChunkEvent(beams, sim_time, pings_done * ds, n * dt, coverage.fraction)
             for observer in observers:
+                if hasattr(observer, "before_training"):
+                    observer.before_training(event)
+            session.train_for(n * dt)
+            for observer in observers:
                 observer(event)
+            if chunk_file is not None:
+                chunk_file.write(f"{pings_done},{len(store)},{n * dt!r}\n")
             if bar.total is not None and bar.n + n * ds > bar.total:
                 bar.total = math.ceil(bar.n + n * ds)
             bar.update(n * ds)
@@ -265,6 +284,8 @@ def run_survey(
                 break
     finally:
         bar.close()
+        if chunk_file is not None:
+            chunk_file.close()
     close_plan(pings_done * ds, coverage.fraction)
     while flown["index"] < len(plans):  # planned but never flown (the budget ran out)
         close_plan(pings_done * ds, coverage.fraction)

@@ -173,11 +173,15 @@ class MetricRow:
 
 
 class SurveyMapper:
-    """Trains the map online and records the metrics at checkpoints.
+    """Records the metrics of the map the survey trains, at checkpoints.
+
+    The map itself is fed and trained by the survey's
+    :class:`~bathyplan.survey.live.LiveSession`; the loop calls :meth:`before_training` after
+    each chunk's beams reached the map and ``self(event)`` after the chunk's training.
 
     Args:
         scenario: ground truth and area (for the evaluation).
-        online_map: the map to train.
+        online_map: the map the session trains.
         metrics: checkpoint interval and stride.
         checkpoint_dir: where to save the map state at each checkpoint (``None``: do not save).
     """
@@ -197,20 +201,17 @@ class SurveyMapper:
         if checkpoint_dir is not None:
             checkpoint_dir.mkdir(parents=True, exist_ok=True)
         self.rows: list[MetricRow] = []
-        self._owed_steps = 0.0
         self._next_checkpoint = 0.0
 
-    def __call__(self, event: ChunkEvent) -> None:
-        beams = event.beams
-        self.map.add_beams(beams.x, beams.y, beams.z, beams.omega)
-        self.beam_distance.add(beams.x, beams.y)
+    def before_training(self, event: ChunkEvent) -> None:
+        """Note where the chunk's beams are; the first chunk's beams set the prior map (the
+        paper's RMSE(0)): record it untrained."""
+        self.beam_distance.add(event.beams.x, event.beams.y)
         if not self.rows:
-            self._record(0.0, 0.0, 0, 0.0)  # the prior map: RMSE(0)
+            self._record(0.0, 0.0, 0, 0.0)
             self._next_checkpoint = self.metrics.interval
-        self._owed_steps += self.map.config.steps_per_second * event.duration
-        steps = int(self._owed_steps)
-        self._owed_steps -= steps
-        self.map.train(steps)
+
+    def __call__(self, event: ChunkEvent) -> None:
         if event.distance >= self._next_checkpoint - 1e-6:
             self._record(event.distance, event.time, self.map.num_data, event.coverage)
             while self._next_checkpoint <= event.distance + 1e-6:

@@ -12,6 +12,7 @@ from bathyplan.errors import ConfigError
 from bathyplan.planners.lawnmower import LawnmowerPlanner
 from bathyplan.planners.registry import make_planner, needs_map
 from bathyplan.survey.checks import check_geometry, check_size
+from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
 from bathyplan.survey.outputs import write_map_products, write_run
@@ -83,6 +84,7 @@ def run_to_folder(
     planner = make_planner(planner_name, scenario, config)
     mapper = None
     observers = []
+    online_map = None
     if with_map:
         online_map = scenario_map(scenario, config.map, seed=config.survey.seed)
         mapper = SurveyMapper(scenario, online_map, config.metrics, out / "checkpoints")
@@ -90,10 +92,11 @@ def run_to_folder(
     expected = config.survey.budget
     if expected is None:
         expected = planner.nominal_length(scenario.start)
+    session = LiveSession(scenario.area, planner, online_map)
     result = run_survey(
-        scenario, planner, config, progress=progress, expected_distance=expected,
+        scenario, session, config, progress=progress, expected_distance=expected,
         observers=observers, stop_every=config.metrics.interval if with_map else None,
-        map_snapshot=mapper.map.snapshot if mapper else None, plan_log=plan_log)
+        plan_log=plan_log, chunk_log=out / "chunks.csv")
     resolved = {"scenario": scenario_record(scenario), "planner": {"name": planner_name},
                 **config.to_dict()}
     extra: dict[str, Any] = {

@@ -260,7 +260,11 @@ class BeamStore:
 
     def append(self, beams: Beams) -> None:
         """Add a batch of beams."""
-        n = len(beams)
+        self.extend(beams.x, beams.y, beams.z, beams.omega)
+
+    def extend(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, omega: np.ndarray) -> None:
+        """Add beams given as (n,) x, y, z and (n, 3) omega [xx, xy, yy]."""
+        n = len(x)
         if self._size + n > self._capacity:
             new_capacity = max(2 * self._capacity, self._size + n)
             for name, old in self._arrays.items():
@@ -269,11 +273,11 @@ class BeamStore:
                 self._arrays[name] = grown
             self._capacity = new_capacity
         end = self._size + n
-        self._arrays["x"][self._size:end] = beams.x
-        self._arrays["y"][self._size:end] = beams.y
-        self._arrays["z"][self._size:end] = beams.z
+        self._arrays["x"][self._size:end] = x
+        self._arrays["y"][self._size:end] = y
+        self._arrays["z"][self._size:end] = z
         for k, name in enumerate(("omega_xx", "omega_xy", "omega_yy")):
-            self._arrays[name][self._size:end] = beams.omega[:, k]
+            self._arrays[name][self._size:end] = omega[:, k]
         self._size = end
 
     def field(self, name: str) -> np.ndarray:
