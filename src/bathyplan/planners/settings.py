@@ -26,7 +26,9 @@ class BOConfig:
         unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
             least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
         coverage_cell: side of the cells of that coverage belief, m; ``value_cell`` must be a
-            whole multiple of it.
+            whole multiple of it. A cell counts as reached when one beam falls in it, so it
+            should be wider than the sonar's across-track beam spacing (docs/design.md,
+            "Planners").
         border_margin: the search region is the survey area shrunk by this, m.
         path_margin: a path leaving the area by more than this is penalised, m.
         exclusion_turning_radii: viewpoints closer than this many turning radii to a node's pose
@@ -50,7 +52,7 @@ class BOConfig:
     horizon_radius: float = 60.0
     root_whole_area: bool = True
     unswept_as_unseen: bool = True
-    coverage_cell: float = 1.0
+    coverage_cell: float = 4.0
     border_margin: float = 10.0
     path_margin: float = 20.0
     exclusion_turning_radii: float = 3.0
