@@ -60,4 +60,4 @@ def test_a_gap_the_map_interpolates_across_is_worth_what_unseen_seabed_is():
     cover = covered_points(posterior, path, swath, 1.0)
     after = path_values(posterior, [path], swath, settings, swept=swept.with_points(*cover.T))
     assert after.new[0] < 0.15 * with_belief.new[0]
-    assert after.value[0] < 0.5 * with_belief.value[0]
+    assert abs(after.value[0] - without.value[0]) < 0.15 * without.value[0]
