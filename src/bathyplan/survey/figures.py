@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bathyplan.survey.loop import SurveyResult
-from bathyplan.survey.outputs import map_window, window_extent
+from bathyplan.survey.outputs import CHI2_2D_95, map_window, window_extent
 from bathyplan.world.scenarios import Scenario
 
 
@@ -34,8 +34,12 @@ def survey_figure(result: SurveyResult, scenario: Scenario, planner: str, path: 
     axes[0].plot(traj["true_x"], traj["true_y"], color="black", lw=0.9, label="true path")
     axes[0].plot(traj["est_x"], traj["est_y"], color="orange", lw=0.7, ls="--",
                  label="estimated path")
+    _error_ellipses(axes[0], traj)
+    error = np.hypot(traj["est_x"] - traj["true_x"], traj["est_y"] - traj["true_y"])
+    drift = f"\nposition error: final {error[-1]:.2f} m, max {error.max():.2f} m" \
+        if len(error) else ""
     axes[0].set_title(f"ground truth and path: {result.distance:,.0f} m, "
-                      f"{len(result.beams):,} beams", fontsize=10)
+                      f"{len(result.beams):,} beams{drift}", fontsize=10)
     if result.coverage_grid.size:
         covered = result.coverage_grid[rows, cols]
         overlay = np.zeros((*covered.shape, 4))
@@ -49,6 +53,29 @@ def survey_figure(result: SurveyResult, scenario: Scenario, planner: str, path: 
     fig.suptitle(f"{scenario.name} — {planner} ({result.end_reason})", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _error_ellipses(ax, traj: dict[str, np.ndarray], count: int = 24) -> None:
+    """The navigation's 95 % position ellipses, to scale, at ``count`` points along the estimated
+    path (the true path should pass through them)."""
+    from matplotlib.patches import Ellipse
+
+    n = len(traj["est_x"])
+    if n == 0:
+        return
+    drawn = False
+    for k in np.unique(np.linspace(0, n - 1, count).round().astype(int)):
+        cov = np.array([[traj["cov_xx"][k], traj["cov_xy"][k]],
+                        [traj["cov_xy"][k], traj["cov_yy"][k]]])
+        values, vectors = np.linalg.eigh(cov)
+        if values.max() <= 0:
+            continue
+        width, height = 2 * np.sqrt(CHI2_2D_95 * np.clip(values[::-1], 0, None))
+        angle = np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1]))
+        ax.add_patch(Ellipse((traj["est_x"][k], traj["est_y"][k]), width, height, angle=angle,
+                             fill=False, color="orange", lw=0.9,
+                             label=None if drawn else "95 % position ellipse (to scale)"))
+        drawn = True
 
 
 def map_figure(result: SurveyResult, scenario: Scenario, mean: np.ndarray, std: np.ndarray,

@@ -71,6 +71,39 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
         "grid_crs": _crs_name(scenario.bathymetry.georef.crs_wkt),
         "wall_time_s": round(result.wall_time, 3),
         "realtime_factor": round(result.wall_time / result.duration, 5) if result.duration else None,
+        "navigation": navigation_error(result.trajectory),
+    }
+
+
+CHI2_2D_95 = 5.991
+"""95 % quantile of the chi-square distribution with 2 degrees of freedom."""
+
+
+def navigation_error(trajectory: dict[str, np.ndarray]) -> dict[str, float | None]:
+    """The horizontal position error of the estimated track against the true one.
+
+    ``final_m`` and ``max_m``: the error's length at the end and its largest; ``final_nees``:
+    e^T P^-1 e at the end, with P the navigation's 2 x 2 position covariance (about 2 on average
+    for a consistent filter); ``nees_within_95``: the share of trajectory samples whose NEES is
+    under the chi-square 95 % bound (0.95 when consistent). NEES is ``None`` where P is singular
+    (navigation ``none``).
+    """
+    ex = trajectory["est_x"] - trajectory["true_x"]
+    ey = trajectory["est_y"] - trajectory["true_y"]
+    if len(ex) == 0:
+        return {"final_m": None, "max_m": None, "final_nees": None, "nees_within_95": None}
+    length = np.hypot(ex, ey)
+    pxx, pxy, pyy = trajectory["cov_xx"], trajectory["cov_xy"], trajectory["cov_yy"]
+    det = pxx * pyy - pxy**2
+    ok = det > 1e-12 * np.maximum(pxx * pyy, 1e-300)
+    nees = np.full(len(ex), np.nan)
+    nees[ok] = (pyy[ok] * ex[ok] ** 2 - 2 * pxy[ok] * ex[ok] * ey[ok]
+                + pxx[ok] * ey[ok] ** 2) / det[ok]
+    return {
+        "final_m": round(float(length[-1]), 4),
+        "max_m": round(float(length.max()), 4),
+        "final_nees": round(float(nees[-1]), 4) if ok[-1] else None,
+        "nees_within_95": round(float(np.mean(nees[ok] <= CHI2_2D_95)), 4) if ok.any() else None,
     }
 
 

@@ -1,0 +1,28 @@
+import numpy as np
+
+from bathyplan.planners.registry import make_planner
+from bathyplan.survey.loop import run_survey
+from bathyplan.survey.outputs import navigation_error, summary
+from bathyplan.world.scenarios import load_scenario
+
+
+def test_the_summary_reports_the_position_error_and_its_nees(fast_config):
+    scenario = load_scenario("synthetic")
+    errors = {}
+    for profile in ("dead-reckoning", "none"):
+        config = fast_config.replace("survey", budget=600.0).replace("navigation", profile=profile)
+        result = run_survey(scenario, make_planner("lawnmower", scenario, config), config)
+        errors[profile] = summary(result, scenario, "lawnmower")["navigation"]
+    drifting, exact = errors["dead-reckoning"], errors["none"]
+    assert drifting["max_m"] >= drifting["final_m"] > 0.1
+    assert 0.0 < drifting["final_nees"] < 50.0 and 0.0 < drifting["nees_within_95"] <= 1.0
+    assert exact["max_m"] == 0.0 and exact["final_nees"] is None
+
+
+def test_nees_is_the_mahalanobis_length_of_the_error():
+    one = np.ones(1)
+    trajectory = {"est_x": 3 * one, "est_y": 4 * one, "true_x": 0 * one, "true_y": 0 * one,
+                  "cov_xx": 9 * one, "cov_xy": 0 * one, "cov_yy": 16 * one}
+    error = navigation_error(trajectory)
+    assert error["final_m"] == 5.0 and error["final_nees"] == 2.0
+    assert error["nees_within_95"] == 1.0
