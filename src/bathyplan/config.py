@@ -30,7 +30,7 @@ MAX_SEED = 2**32 - 1
 
 OTHER_TABLES = {
     "scenario": {"name", "bathymetry", "area", "polygon", "cell_size", "positive_down",
-                 "source", "start"},
+                 "source", "start", "grid_crs", "grid_cell_size_m"},
     "planner": {"name"},
 }
 """Tables a run's TOML may hold besides the :class:`RunConfig` sections, with their keys

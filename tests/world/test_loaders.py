@@ -1,3 +1,5 @@
+import json
+import tomllib
 from pathlib import Path
 
 import hyo2.bag
@@ -75,6 +77,29 @@ def test_geotiff_round_trip(tmp_path):
     assert np.isnan(bathy.elevation[3, 4])
     assert bathy.elevation[5, 7] == pytest.approx(grid[5, 7])
     assert "32619" in bathy.georef.crs_wkt
+
+
+def test_every_format_takes_depth_positive_down_and_says_what_it_assumed(tmp_path, capsys,
+                                                                         sh2007_path):
+    depths = -_grid()  # all positive: depths, or a seabed above its datum
+    path = tmp_path / "d.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=30, height=20, count=1, dtype="float32",
+                       crs="EPSG:32619", transform=from_origin(5000.0, 8010.0, 0.5, 0.5)) as ds:
+        ds.write(depths[::-1], 1)
+    as_is = load_bathymetry(path)
+    assert "no value is negative" in capsys.readouterr().err
+    np.testing.assert_allclose(as_is.elevation, depths)
+    flipped = load_bathymetry(path, positive_down=True)
+    np.testing.assert_allclose(flipped.elevation, -depths)
+    assert capsys.readouterr().err == ""
+    np.save(tmp_path / "d.npy", depths[::-1])
+    np.testing.assert_allclose(
+        load_bathymetry(tmp_path / "d.npy", cell_size=1.0, positive_down=True).elevation, -depths)
+    bag = load_bathymetry(sh2007_path)
+    negated = load_bathymetry(sh2007_path, positive_down=True)
+    assert "BAG stores elevations" in capsys.readouterr().err
+    np.testing.assert_array_equal(np.isnan(negated.elevation), np.isnan(bag.elevation))
+    assert np.nanmax(negated.elevation) == pytest.approx(-np.nanmin(bag.elevation))
 
 
 def test_netcdf_depth_positive_down(tmp_path):
@@ -243,3 +268,7 @@ def test_survey_without_a_map_completes_on_each_new_format(tmp_path, kind):
     assert main(["survey", "--bathymetry", str(path), "--area", "10,110,10,110",
                  "--planner", "lawnmower", "--no-map", "--no-progress", "--budget", "200",
                  "--beams", "16", "--ping-rate", "2", "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    config = tomllib.loads((tmp_path / "run" / "config.toml").read_text())["scenario"]
+    assert config["grid_crs"] == summary["grid_crs"] == "EPSG:32619"
+    assert config["grid_cell_size_m"] == summary["grid_cell_size_m"] == 1.0

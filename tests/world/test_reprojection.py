@@ -1,6 +1,7 @@
 """GeoTIFFs as public archives have them: Web Mercator, geographic degrees, south-up rows,
 non-square cells, no CRS at all. Each loads onto square cells in true ground metres."""
 
+import json
 import math
 
 import numpy as np
@@ -15,29 +16,31 @@ from bathyplan.world.loaders import load_geotiff
 UTM = CRS.from_epsg(32610)  # the zone of 123 W, where the fixtures lie (37 N)
 
 
-def _surface(easting, northing):
-    """An analytic seabed in UTM ground metres: a slope and two gentle undulations."""
-    return (-20.0 + 0.002 * (easting - 560_000.0) + 3.0 * np.sin(2 * np.pi * easting / 3000.0)
-            + 2.0 * np.cos(2 * np.pi * northing / 2500.0))
+def _surface(easting, northing, scale=1.0):
+    """An analytic seabed in UTM ground metres: a slope and two gentle undulations, of
+    wavelengths ``scale`` x 3 km and 2.5 km."""
+    return (-20.0 + 0.002 * (easting - 560_000.0)
+            + 3.0 * np.sin(2 * np.pi * easting / (3000.0 * scale))
+            + 2.0 * np.cos(2 * np.pi * northing / (2500.0 * scale)))
 
 
-def _write(path, crs, transform, shape):
+def _write(path, crs, transform, shape, scale=1.0):
     rows, cols = shape
     cc, rr = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
     x, y = transform * (cc.ravel(), rr.ravel())
     east, north = warp_points(crs, UTM, x, y)
-    z = _surface(np.asarray(east), np.asarray(north)).reshape(shape).astype(np.float32)
+    z = _surface(np.asarray(east), np.asarray(north), scale).reshape(shape).astype(np.float32)
     with rasterio.open(path, "w", driver="GTiff", width=cols, height=rows, count=1,
                        dtype="float32", crs=crs, transform=transform) as ds:
         ds.write(z, 1)
 
 
-def _check_recovers_the_surface(bathy, tolerance):
+def _check_recovers_the_surface(bathy, tolerance, scale=1.0):
     assert CRS.from_wkt(bathy.georef.crs_wkt) == UTM
     xs, ys = bathy.cell_centres()
     xx, yy = np.meshgrid(xs, ys)
     east, north = bathy.georef.to_projected(xx, yy)
-    truth = _surface(east, north)
+    truth = _surface(east, north, scale)
     ok = np.isfinite(bathy.elevation)
     interior = np.zeros_like(ok)
     interior[5:-5, 5:-5] = True  # bilinear resampling blurs the edge cells
@@ -69,16 +72,21 @@ def test_south_up_non_square_web_mercator_is_reprojected_to_utm(tmp_path, capsys
     _ground_distance_check(bathy, mercator)
 
 
-def test_geographic_degrees_are_reprojected_to_utm(tmp_path):
+@pytest.mark.parametrize(("degrees", "cells", "scale", "tolerance"),
+                         [(0.001, 100, 1.0, 0.5), (0.01, 60, 10.0, 0.5)])
+def test_geographic_degrees_are_reprojected_to_utm(tmp_path, degrees, cells, scale, tolerance):
+    """0.001 degrees (about 89 x 111 m cells) and 0.01 degrees (about 0.9 x 1.1 km, over a
+    seabed whose undulations are ten times longer, as a grid that coarse would hold)."""
     wgs84 = CRS.from_epsg(4326)
     lon, lat = warp_points(UTM, wgs84, [558_000.0], [4_104_000.0])
-    transform = Affine(0.001, 0.0, lon[0], 0.0, -0.001, lat[0])  # about 89 x 111 m cells
+    transform = Affine(degrees, 0.0, lon[0], 0.0, -degrees, lat[0])
     path = tmp_path / "degrees.tif"
-    _write(path, wgs84, transform, (100, 100))
+    _write(path, wgs84, transform, (cells, cells), scale)
     bathy = load_geotiff(path)
-    assert bathy.cell_size == pytest.approx(0.001 * 111_320 * math.cos(math.radians(37.0)),
+    assert bathy.cell_size == pytest.approx(degrees * 111_320 * math.cos(math.radians(37.0)),
                                             rel=0.05)
-    _check_recovers_the_surface(bathy, tolerance=0.5)
+    _check_recovers_the_surface(bathy, tolerance, scale)
+    _ground_distance_check(bathy, wgs84)
 
 
 def test_a_raster_without_a_crs_is_taken_as_local_metres(tmp_path, capsys):
@@ -91,3 +99,25 @@ def test_a_raster_without_a_crs_is_taken_as_local_metres(tmp_path, capsys):
     assert "no CRS" in capsys.readouterr().err
     assert bathy.cell_size == 2.0 and bathy.shape == (50, 40)
     assert (bathy.georef.origin_easting, bathy.georef.origin_northing) == (100.0, 200.0)
+
+
+@pytest.mark.parametrize("kind", ["mercator", "degrees"])
+def test_a_survey_without_a_map_completes_on_a_reprojected_grid(tmp_path, kind):
+    from bathyplan.cli.main import main
+
+    if kind == "mercator":
+        crs = CRS.from_epsg(3857)
+        x0, y0 = warp_points(UTM, crs, [560_000.0], [4_094_000.0])
+        transform, shape = Affine(12.5, 0.0, x0[0], 0.0, 10.0, y0[0]), (400, 300)
+    else:
+        crs = CRS.from_epsg(4326)
+        x0, y0 = warp_points(UTM, crs, [558_000.0], [4_104_000.0])
+        transform, shape = Affine(0.001, 0.0, x0[0], 0.0, -0.001, y0[0]), (100, 100)
+    path = tmp_path / f"{kind}.tif"
+    _write(path, crs, transform, shape)
+    assert main(["survey", "--bathymetry", str(path), "--area", "1000,1400,1000,1300",
+                 "--planner", "lawnmower", "--no-map", "--no-progress", "--no-figure",
+                 "--budget", "300", "--beams", "16", "--ping-rate", "2",
+                 "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["grid_crs"] == "EPSG:32610" and summary["distance_m"] >= 300

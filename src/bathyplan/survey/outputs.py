@@ -68,7 +68,7 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
         "layer_outcomes": _layer_outcomes(result.plans),
         "area_ha": round(scenario.area.size_m2 / 10_000, 4),
         "grid_cell_size_m": scenario.bathymetry.cell_size,
-        "grid_crs": _crs_name(scenario.bathymetry.georef.crs_wkt),
+        "grid_crs": crs_name(scenario.bathymetry.georef.crs_wkt),
         "wall_time_s": round(result.wall_time, 3),
         "realtime_factor": round(result.wall_time / result.duration, 5) if result.duration else None,
         "navigation": navigation_error(result.trajectory),
@@ -107,7 +107,7 @@ def navigation_error(trajectory: dict[str, np.ndarray]) -> dict[str, float | Non
     }
 
 
-def _crs_name(wkt: str | None) -> str | None:
+def crs_name(wkt: str | None) -> str | None:
     """``EPSG:n`` where the CRS has a code, else its WKT; ``None`` for local metres."""
     if not wkt:
         return None

@@ -15,15 +15,18 @@ from bathyplan.survey.checks import check_geometry, check_size
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
-from bathyplan.survey.outputs import write_map_products, write_run
+from bathyplan.survey.outputs import crs_name, write_map_products, write_run
 from bathyplan.world.scenarios import Scenario
 
 
 def scenario_record(scenario: Scenario) -> dict[str, Any]:
-    """The scenario as written to ``config.toml``."""
+    """The scenario as written to ``config.toml``, with the CRS and cell size of the grid the
+    survey actually used (after any reprojection; informative, not read back)."""
     return {"name": scenario.name, "source": scenario.source,
             "polygon": [list(v) for v in scenario.area.vertices],
-            "start": [scenario.start.x, scenario.start.y, scenario.start.yaw]}
+            "start": [scenario.start.x, scenario.start.y, scenario.start.yaw],
+            "grid_crs": crs_name(scenario.bathymetry.georef.crs_wkt) or "local metres",
+            "grid_cell_size_m": scenario.bathymetry.cell_size}
 
 
 def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfig) -> str:

@@ -37,9 +37,11 @@ def load_bathymetry(
     Args:
         path: the file.
         cell_size: grid cell size in m; required for XYZ/CSV and for arrays that do not carry it.
-        positive_down: the file holds depths (positive down) rather than elevations; only for
-            formats that do not say so themselves (XYZ/CSV, NumPy); for netCDF it forces what is
-            otherwise inferred from the variable (with a note on stderr).
+        positive_down: the file holds depths (positive down) rather than elevations. GeoTIFF,
+            XYZ/CSV and NumPy do not say, and are read as elevations without it (with a note
+            on stderr when no value is negative); for netCDF it forces what is otherwise
+            inferred from the variable (with a note); BAG (elevations) and S-102 (depths) say
+            so by specification, and the flag overrides BAG's with a note.
 
     Raises:
         DataError: the file is missing, of an unknown format, corrupt, or lacks what is needed.
@@ -49,25 +51,65 @@ def load_bathymetry(
         raise DataError(f"bathymetry file not found: {path}")
     suffix = path.suffix.lower()
     readers: dict[str, Callable[[], Bathymetry]] = {
-        ".bag": lambda: load_bag(path),
-        ".h5": lambda: load_s102(path),
-        ".hdf5": lambda: load_s102(path),
-        ".tif": lambda: load_geotiff(path),
-        ".tiff": lambda: load_geotiff(path),
+        ".bag": lambda: _spec_elevation(load_bag(path), positive_down, path),
+        ".h5": lambda: _spec_depth(load_s102(path), positive_down, path),
+        ".hdf5": lambda: _spec_depth(load_s102(path), positive_down, path),
+        ".tif": lambda: _unspecified_sign(load_geotiff(path), positive_down, path),
+        ".tiff": lambda: _unspecified_sign(load_geotiff(path), positive_down, path),
         ".nc": lambda: load_netcdf(path, positive_down),
         ".nc4": lambda: load_netcdf(path, positive_down),
         ".grd": lambda: load_netcdf(path, positive_down),
-        ".xyz": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
-        ".csv": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
-        ".txt": lambda: load_xyz(path, _need_cell_size(cell_size, path), positive_down),
-        ".npy": lambda: load_numpy(path, cell_size, positive_down),
-        ".npz": lambda: load_numpy(path, cell_size, positive_down),
+        ".xyz": lambda: _unspecified_sign(
+            load_xyz(path, _need_cell_size(cell_size, path)), positive_down, path),
+        ".csv": lambda: _unspecified_sign(
+            load_xyz(path, _need_cell_size(cell_size, path)), positive_down, path),
+        ".txt": lambda: _unspecified_sign(
+            load_xyz(path, _need_cell_size(cell_size, path)), positive_down, path),
+        ".npy": lambda: _unspecified_sign(load_numpy(path, cell_size), positive_down, path),
+        ".npz": lambda: _unspecified_sign(load_numpy(path, cell_size), positive_down, path),
     }
     if suffix not in readers:
         known = ", ".join(sorted(readers))
         raise DataError(f"{path}: unknown bathymetry format {suffix or '(no extension)'!r}; "
                         f"supported: {known}")
     return readers[suffix]()
+
+
+def _negated(bathymetry: Bathymetry) -> Bathymetry:
+    return Bathymetry(-bathymetry.elevation, bathymetry.cell_size, bathymetry.georef,
+                      name=bathymetry.name)
+
+
+def _unspecified_sign(bathymetry: Bathymetry, positive_down: bool, path: Path) -> Bathymetry:
+    """Formats that do not say whether they hold elevations or depths (GeoTIFF, XYZ, NumPy):
+    elevations (positive up) unless ``positive_down``; a grid with no negative value is said on
+    stderr, since a seabed above its datum is rarer than a file of depths."""
+    if positive_down:
+        return _negated(bathymetry)
+    values = bathymetry.elevation[np.isfinite(bathymetry.elevation)]
+    if values.size and values.min() >= 0.0 and values.max() > 0.0:
+        print(f"bathyplan: {path.name}: no value is negative; read as elevations (positive up, "
+              f"the seabed above its datum). If they are depths, pass --depth-positive-down.",
+              file=sys.stderr)
+    return bathymetry
+
+
+def _spec_elevation(bathymetry: Bathymetry, positive_down: bool, path: Path) -> Bathymetry:
+    """BAG stores elevations (positive up) by its specification; ``positive_down`` overrides it,
+    with a note."""
+    if not positive_down:
+        return bathymetry
+    print(f"bathyplan: {path.name}: BAG stores elevations (positive up) by its specification; "
+          f"negated as --depth-positive-down asks.", file=sys.stderr)
+    return _negated(bathymetry)
+
+
+def _spec_depth(bathymetry: Bathymetry, positive_down: bool, path: Path) -> Bathymetry:
+    """S-102 stores depths (positive down) by its specification, already read as such."""
+    if positive_down:
+        print(f"bathyplan: {path.name}: S-102 stores depths (positive down) by its specification; "
+              f"--depth-positive-down changes nothing.", file=sys.stderr)
+    return bathymetry
 
 
 def _need_cell_size(cell_size: float | None, path: Path) -> float:
