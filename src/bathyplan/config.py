@@ -184,7 +184,8 @@ class RunConfig:
                 updated = dataclasses.replace(getattr(self, section), **kept)
         except TypeError as exc:
             raise ConfigError(f"unknown key in [{section}]: {exc}") from None
-        return dataclasses.replace(self, **{section: updated})
+        sections: dict[str, Any] = {section: updated}
+        return dataclasses.replace(self, **sections)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested dictionary; ``None`` values are left out (TOML has no null)."""

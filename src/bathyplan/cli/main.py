@@ -156,7 +156,8 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
         vertices = table["polygon"]
         if not isinstance(vertices, list):
             raise ConfigError(f"[scenario] polygon must be a list of [x, y] pairs, got {vertices!r}")
-        area = SurveyArea(tuple(tuple(_numbers("polygon vertex", v, 2)) for v in vertices))
+        pairs = (_numbers("polygon vertex", v, 2) for v in vertices)
+        area = SurveyArea(tuple((x, y) for x, y in pairs))
     else:
         raise ConfigError("a bathymetry file needs a survey area (--area)")
     cell_size = args.cell_size if args.cell_size is not None else table.get("cell_size")

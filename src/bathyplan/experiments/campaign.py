@@ -265,7 +265,7 @@ def _run_on_pool(jobs, root: Path, workers: int, record, force: bool) -> None:
     pending = list(jobs)
     with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent,
                              initargs=(os.getpid(),)) as pool:
-        running = {}
+        running: dict[Any, Any] = {}
         try:
             while pending or running:
                 while pending and len(running) < workers:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from botorch.acquisition import UpperConfidenceBound, qUpperConfidenceBound
+from botorch.acquisition import AcquisitionFunction, UpperConfidenceBound, qUpperConfidenceBound
 from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.models.model import Model
 from botorch.optim import optimize_acqf
@@ -21,14 +21,14 @@ from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
 from gpytorch.distributions import MultivariateNormal
 
-from bathyplan.map.posterior import SparsePosterior
+from bathyplan.planners.base import MapPosterior
 from bathyplan.planners.failsafe import PlanningFailure
 
 
 class PosteriorModel(Model):
     """A single-output BoTorch model backed by a frozen sparse posterior (relative units)."""
 
-    def __init__(self, posterior: SparsePosterior, jitter: float = 1e-6) -> None:
+    def __init__(self, posterior: MapPosterior, jitter: float = 1e-6) -> None:
         super().__init__()
         self._posterior = posterior
         self._jitter = jitter
@@ -54,6 +54,8 @@ class DiscPenalty(torch.nn.Module):
     Maps (b, q, 2) candidates to (b,); zero outside the disc, 1 per point at its centre.
     """
 
+    centre: torch.Tensor
+
     def __init__(self, centre: tuple[float, float], radius: float) -> None:
         super().__init__()
         self.register_buffer("centre", torch.tensor(centre, dtype=torch.float64))
@@ -65,7 +67,7 @@ class DiscPenalty(torch.nn.Module):
 
 
 def optimise_ucb(
-    posterior: SparsePosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
+    posterior: MapPosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
     exclude: tuple[float, float, float] | None = None,
 ) -> tuple[np.ndarray, float]:
@@ -85,6 +87,7 @@ def optimise_ucb(
         PlanningFailure: the optimisation did not produce finite candidates.
     """
     model = PosteriorModel(posterior)
+    acquisition: AcquisitionFunction
     if q == 1:
         acquisition = UpperConfidenceBound(model, beta=beta)
     else:
@@ -99,7 +102,7 @@ def optimise_ucb(
         acquisition, bounds=box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
         options={"maxiter": maxiter, "seed": seed})
     result = candidates.detach().cpu().numpy().reshape(q, 2)
-    if not np.isfinite(result).all() or not torch.isfinite(value).all():
+    if value is None or not np.isfinite(result).all() or not torch.isfinite(value).all():
         raise PlanningFailure("acquisition optimisation returned non-finite candidates")
     if exclude is not None:
         result = result[np.hypot(result[:, 0] - exclude[0], result[:, 1] - exclude[1])

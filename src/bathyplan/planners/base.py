@@ -45,6 +45,12 @@ class MapPosterior(Protocol):
         """Anomaly and sigma in relative units, the shape of ``x``."""
         ...
 
+    def predict_standardised(self, x: np.ndarray, y: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and latent sigma in the model's standardised output units (what ``condition``
+        takes as values), the shape of ``x``."""
+        ...
+
     def joint_relative(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint mean (..., n) and covariance (..., n, n) at (..., n, 2) normalised points, in
         relative units (differentiable: the acquisition optimiser uses it)."""

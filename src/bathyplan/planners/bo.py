@@ -38,9 +38,8 @@ import numpy as np
 import torch
 from scipy.ndimage import uniform_filter
 
-from bathyplan.map.posterior import SparsePosterior
 from bathyplan.planners.acquisition import optimise_ucb
-from bathyplan.planners.base import Plan, PlanningContext
+from bathyplan.planners.base import MapPosterior, Plan, PlanningContext
 from bathyplan.planners.failsafe import NUMERICAL_FAILURES, PlanningFailure, describe
 from bathyplan.planners.heading import optimise_heading
 from bathyplan.planners.settings import BOConfig
@@ -70,7 +69,7 @@ def _bearing(a: Pose, x: float, y: float) -> float:
 class Belief:
     """What a tree node knows: its map, and which seabed beams (real or fantasised) reached."""
 
-    posterior: SparsePosterior
+    posterior: MapPosterior
     swept: SweptCells | None = None
 
 
@@ -344,9 +343,9 @@ class _BOPlanner:
         """Each candidate's edge at the best of ``edge_headings`` arrival headings."""
         k = self.config.edge_headings
         paths = []
-        for cx, cy in candidates:
+        for cx, cy in candidates.tolist():
             bearing = _bearing(start, float(cx), float(cy))
-            for theta in wrap_angle(bearing + 2 * math.pi * np.arange(k) / k):
+            for theta in np.asarray(wrap_angle(bearing + 2 * math.pi * np.arange(k) / k)):
                 paths.append(self._edge(start, float(cx), float(cy), float(theta)))
         values = self._values(belief, paths)
         score = self._score(values).reshape(len(candidates), k)
@@ -355,7 +354,7 @@ class _BOPlanner:
                             values.swept[best], None if values.new is None else values.new[best])
         return [paths[i].end for i in best], chosen
 
-    def _nominal_width(self, posterior: SparsePosterior, points: np.ndarray) -> float:
+    def _nominal_width(self, posterior: MapPosterior, points: np.ndarray) -> float:
         half = self.swath.half_width(posterior, points[:, 0], points[:, 1])
         return float(2 * np.mean(half))
 

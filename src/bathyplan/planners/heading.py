@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
+from botorch.models.model import Model
+from botorch.posteriors.gpytorch import GPyTorchPosterior
 from gpytorch.kernels import PeriodicKernel, ScaleKernel
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
@@ -74,10 +76,11 @@ def optimise_heading(
         y_std = np.where(finite, (y - centre) / spread, -3.0)
         tx = torch.as_tensor(x[:, None], dtype=torch.float64)
         ty = torch.as_tensor(y_std[:, None], dtype=torch.float64)
-        model = _periodic_gp(tx, ty)
+        gp = _periodic_gp(tx, ty)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
+        model: Model = gp  # conditioning on new headings returns a BoTorch Model
         grid = torch.linspace(-math.pi, math.pi, grid_size + 1, dtype=torch.float64)[:-1, None]
         for step in range(n_iterations):
             model.eval()
@@ -85,6 +88,7 @@ def optimise_heading(
             weight = 0.0 if step == n_iterations - 1 else math.sqrt(beta)
             with torch.no_grad():
                 post = model.posterior(grid)
+                assert isinstance(post, GPyTorchPosterior)  # an exact GP's posterior
                 ucb = post.mean[:, 0] + weight * post.variance[:, 0].clamp_min(0).sqrt()
             theta = float(grid[int(torch.argmax(ucb)), 0])
             value = float(np.asarray(objective(np.array([theta])))[0])

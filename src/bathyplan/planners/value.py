@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bathyplan.map.posterior import SparsePosterior
+from bathyplan.planners.base import MapPosterior
 from bathyplan.planners.swept import SweptCells, effective_sigma
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.sonar import starboard
@@ -56,7 +56,7 @@ class SwathModel:
     half_swath_factor: float
     min_half_width: float = 1.0
 
-    def half_width(self, posterior: SparsePosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def half_width(self, posterior: MapPosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Half-swath width (m) at local points, from the map's depth there."""
         nadir, _ = posterior.predict(x, y)
         half = np.maximum((self.sonar_z - nadir) * self.half_swath_factor, self.min_half_width)
@@ -115,14 +115,14 @@ class PathValues:
 
 
 def swath_points(
-    posterior: SparsePosterior, path: DubinsPath, swath: SwathModel, step: float, across: int
+    posterior: MapPosterior, path: DubinsPath, swath: SwathModel, step: float, across: int
 ) -> np.ndarray:
     """Points the sonar would see along a path (a regular grid over its swath). (n, 2)."""
     pose = path.sample_every(step)
     return _swath(posterior, pose, swath, across).reshape(-1, 2)
 
 
-def _swath(posterior: SparsePosterior, pose: np.ndarray, swath: SwathModel, across: int,
+def _swath(posterior: MapPosterior, pose: np.ndarray, swath: SwathModel, across: int,
            max_spacing: float | None = None) -> np.ndarray:
     """(n_pose, k, 2) points across the swath at each pose: ``across`` of them, or more so that
     they are at most ``max_spacing`` apart on the widest swath."""
@@ -134,7 +134,7 @@ def _swath(posterior: SparsePosterior, pose: np.ndarray, swath: SwathModel, acro
     return pose[:, None, :2] + offset  # (n_pose, across, 2)
 
 
-def covered_points(posterior: SparsePosterior, path: DubinsPath, swath: SwathModel,
+def covered_points(posterior: MapPosterior, path: DubinsPath, swath: SwathModel,
                    cell: float) -> np.ndarray:
     """Points at most half a cell apart along and across the path's swath, so every cell of
     side ``cell`` the swath covers holds one. (n, 2)."""
@@ -143,7 +143,7 @@ def covered_points(posterior: SparsePosterior, path: DubinsPath, swath: SwathMod
 
 
 def path_values(
-    posterior: SparsePosterior,
+    posterior: MapPosterior,
     paths: Sequence[DubinsPath],
     swath: SwathModel,
     settings: ValueSettings,
@@ -217,7 +217,7 @@ def path_values(
     return PathValues(value, length, outside, swept_area.astype(float), new_area)
 
 
-def _variance_reduction(posterior: SparsePosterior, path: DubinsPath, swath: SwathModel,
+def _variance_reduction(posterior: MapPosterior, path: DubinsPath, swath: SwathModel,
                         settings: ValueSettings, swept: SweptCells | None = None) -> float:
     """Integrated reduction of sigma_rel^2 (m^2) when the path's swath is observed: over a grid of
     ``2 x cell`` metres covering the swath grown by one lengthscale. With ``swept``, a cell no
@@ -241,7 +241,7 @@ def _variance_reduction(posterior: SparsePosterior, path: DubinsPath, swath: Swa
 
 
 def mean_sigma_around(
-    posterior: SparsePosterior, centres: np.ndarray, radius: float, samples: int,
+    posterior: MapPosterior, centres: np.ndarray, radius: float, samples: int,
     rng: np.random.Generator, power: int = 1, swept: SweptCells | None = None,
 ) -> np.ndarray:
     """Rollout value: E[sigma_rel(X)^power] for X uniform in a disc around each centre.

@@ -60,7 +60,7 @@ def animate_run(run: Path, out: Path | None = None, fps: float = 4.0) -> tuple[P
         images.append(image)
     axes[0].set_ylabel("y (m)")
     fig.colorbar(images[0], ax=axes[:2], shrink=0.8, label="elevation (m)")
-    sigma_bar = fig.colorbar(images[2], ax=axes[2], shrink=0.8)
+    fig.colorbar(images[2], ax=axes[2], shrink=0.8)
     paths = [ax.plot([], [], "w-", lw=0.8)[0] for ax in axes]
     targets = [ax.plot([], [], "r*", ms=9)[0] for ax in axes]
     header = fig.suptitle("")
@@ -72,7 +72,7 @@ def animate_run(run: Path, out: Path | None = None, fps: float = 4.0) -> tuple[P
         images[1].set_data(np.where(inside, mean, np.nan))
         sigma = np.where(inside, std, np.nan)
         images[2].set_data(sigma)
-        images[2].set_clim(0, np.nanpercentile(sigma, 99) if k == 0 else sigma_bar.vmax)
+        images[2].set_clim(0, np.nanpercentile(sigma, 99) if k == 0 else images[2].norm.vmax)
         flown = trajectory[trajectory[:, 1] <= distance]
         current = [p for p in plans if p.get("distance", 0.0) <= distance and "viewpoint" in p]
         for line, star in zip(paths, targets, strict=True):
@@ -84,6 +84,7 @@ def animate_run(run: Path, out: Path | None = None, fps: float = 4.0) -> tuple[P
 
     animation = FuncAnimation(fig, frame, frames=len(checkpoints), blit=False)
     out = out or run / "timelapse.gif"
-    animation.save(out, writer=PillowWriter(fps=fps), dpi=60)
+    # PillowWriter takes a float frame rate (a frame lasts 1000 / fps ms); its stub says int.
+    animation.save(out, writer=PillowWriter(fps=fps), dpi=60)  # type: ignore[arg-type]
     plt.close(fig)
     return out, len(checkpoints)

@@ -188,7 +188,7 @@ def run_survey(
     # Each plan's line is written once its path has been flown (or the survey ended), with
     # the new seabed it swept, so the log is complete line by line even if the run dies.
     area_m2 = scenario.area.size_m2
-    flown = {"index": 0, "distance": 0.0, "coverage": 0.0}
+    flown: dict[str, Any] = {"index": 0, "distance": 0.0, "coverage": 0.0}
 
     def close_plan(distance: float, fraction: float) -> None:
         k = flown["index"]

@@ -135,9 +135,9 @@ def write_run(
     write_toml(resolved_config, out / "config.toml")
     write_trajectories(result, scenario, out)
     georef = scenario.bathymetry.georef
-    np.savez_compressed(out / "beams.npz", **result.beams.as_dict(),
-                        origin_easting=georef.origin_easting,
-                        origin_northing=georef.origin_northing)
+    arrays: dict[str, Any] = {**result.beams.as_dict(), "origin_easting": georef.origin_easting,
+                              "origin_northing": georef.origin_northing}
+    np.savez_compressed(out / "beams.npz", **arrays)
     if not (out / "plans.jsonl").exists():  # the loop may have logged the plans live
         with (out / "plans.jsonl").open("w") as fh:
             for record in result.plans:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,7 @@ from bathyplan.planners.lawnmower import LawnmowerPlanner
 from bathyplan.planners.registry import make_planner, needs_map
 from bathyplan.survey.checks import check_geometry, check_size
 from bathyplan.survey.live import LiveSession
-from bathyplan.survey.loop import run_survey
+from bathyplan.survey.loop import ChunkEvent, run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
 from bathyplan.survey.outputs import crs_name, write_map_products, write_run
 from bathyplan.world.scenarios import Scenario
@@ -86,7 +87,7 @@ def run_to_folder(
     plan_log = out / "plans.jsonl"
     planner = make_planner(planner_name, scenario, config)
     mapper = None
-    observers = []
+    observers: list[Callable[[ChunkEvent], None]] = []
     online_map = None
     if with_map:
         online_map = scenario_map(scenario, config.map, seed=config.survey.seed)

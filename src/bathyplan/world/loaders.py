@@ -244,7 +244,7 @@ def _smxml_crs(root: ET.Element, path: Path) -> str:
     """An EPSG code from the smXML reference system: a UTM zone and a datum."""
     def text(*names: str) -> str:
         nodes = [n for n in _children(root, "referenceSystemInfo", *names) if n.text]
-        return nodes[0].text.strip() if nodes else ""
+        return (nodes[0].text or "").strip() if nodes else ""
 
     projection = text("projection", "code").upper()
     datum = text("datum", "code").upper()
@@ -257,9 +257,10 @@ def _smxml_crs(root: ET.Element, path: Path) -> str:
     number = abs(int(zone))
     south = int(zone) < 0 or float(false_northing) >= 1e7
     north_base, south_base = _UTM_DATUMS[datum]
-    if not 1 <= number <= 60 or (south and south_base is None):
+    base = south_base if south else north_base
+    if not 1 <= number <= 60 or base is None:
         raise DataError(f"{path}: BAG 1.x UTM zone {zone} on {datum} has no EPSG code")
-    return f"EPSG:{(south_base if south else north_base) + number}"
+    return f"EPSG:{base + number}"
 
 
 S102_FILL = 1.0e6
@@ -451,11 +452,11 @@ def load_netcdf(path: str | Path, positive_down: bool = False) -> Bathymetry:
             grids = [n for n, v in ds.data_vars.items() if v.ndim == 2]
             if len(grids) != 1:
                 raise DataError(f"{path}: cannot tell which variable is the elevation grid")
-            var_name = grids[0]
+            var_name = str(grids[0])
         var = ds[var_name]
         if var.ndim != 2:
             raise DataError(f"{path}: variable {var_name!r} is not 2-D")
-        ydim, xdim = var.dims
+        ydim, xdim = (str(d) for d in var.dims)
         if ydim.lower() not in _Y_NAMES and xdim.lower() in _Y_NAMES:
             var = var.transpose()
             ydim, xdim = xdim, ydim

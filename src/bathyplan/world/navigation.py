@@ -129,11 +129,35 @@ class NavigationConfig:
         """No navigation error at all."""
         return cls(profile="none")
 
+    def errors(self) -> NavigationErrors:
+        """The resolved values (after ``__post_init__`` no value is ``None``)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(NavigationErrors)}
+        missing = [name for name, value in values.items() if value is None]
+        if missing:
+            raise ConfigError(f"navigation profile {self.profile!r} leaves {missing} unset")
+        return NavigationErrors(**{name: float(value) for name, value in values.items()})
+
     def scaled(self, factor: float) -> NavigationConfig:
         """The same model with every error (not the times) scaled by ``factor``."""
         changes = {f.name: factor * getattr(self, f.name) for f in dataclasses.fields(self)
                    if f.name not in (*_TIMES, "profile")}
         return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class NavigationErrors:
+    """A :class:`NavigationConfig`'s resolved values, all plain floats (see it for units)."""
+
+    initial_position_std: float
+    heading_bias_std: float
+    speed_scale_std: float
+    velocity_noise_std: float
+    heading_gm_std: float
+    heading_gm_time: float
+    speed_gm_std: float
+    speed_gm_time: float
+    fix_interval: float
+    fix_std: float
 
 
 @dataclass
@@ -162,18 +186,20 @@ class DriftSimulator:
     """
 
     def __init__(self, config: NavigationConfig, speed: float, rng: np.random.Generator) -> None:
+        errors = config.errors()
         self.config = config
+        self.errors = errors
         self.speed = float(speed)
         self._rng = rng
-        self.offset = rng.normal(0.0, config.initial_position_std, size=2)  # error at the last fix
-        self._base_std = float(config.initial_position_std)
-        self.speed_bias = float(rng.normal(0.0, config.speed_scale_std))
-        self.heading_bias = float(rng.normal(0.0, config.heading_bias_std))
-        self._gm_speed = float(rng.normal(0.0, config.speed_gm_std))
-        self._gm_heading = float(rng.normal(0.0, config.heading_gm_std))
+        self.offset = rng.normal(0.0, errors.initial_position_std, size=2)  # error at the last fix
+        self._base_std = errors.initial_position_std
+        self.speed_bias = float(rng.normal(0.0, errors.speed_scale_std))
+        self.heading_bias = float(rng.normal(0.0, errors.heading_bias_std))
+        self._gm_speed = float(rng.normal(0.0, errors.speed_gm_std))
+        self._gm_heading = float(rng.normal(0.0, errors.heading_gm_std))
         self._restart()
         self._time = 0.0  # since the start
-        self._next_fix = config.fix_interval if config.fix_interval > 0 else math.inf
+        self._next_fix = errors.fix_interval if errors.fix_interval > 0 else math.inf
         self._last_yaw: float | None = None
         self.fixes = 0
 
@@ -214,7 +240,7 @@ class DriftSimulator:
         while self._next_fix <= times[-1]:
             k = int(np.searchsorted(times, self._next_fix))
             bounds.append(k)
-            self._next_fix += self.config.fix_interval
+            self._next_fix += self.errors.fix_interval
         bounds.append(n)
         true = estimated.copy()
         covariance = np.zeros((n, 3, 3))
@@ -229,8 +255,8 @@ class DriftSimulator:
     def _fix(self) -> None:
         """An absolute position fix: the estimate is reset to it."""
         self.fixes += 1
-        self.offset = self._rng.normal(0.0, self.config.fix_std, size=2)
-        self._base_std = float(self.config.fix_std)
+        self.offset = self._rng.normal(0.0, self.errors.fix_std, size=2)
+        self._base_std = self.errors.fix_std
         self._restart()
 
     def _gauss_markov(self, state: float, std: float, tau: float, n: int, dt: float
@@ -245,7 +271,7 @@ class DriftSimulator:
 
     def _segment(self, step_yaw: np.ndarray, step_len: np.ndarray, dt: float,
                  true: np.ndarray, covariance: np.ndarray) -> None:
-        cfg = self.config
+        cfg = self.errors
         n = len(step_len)
         g_s, phi_s = self._gauss_markov(self._gm_speed, cfg.speed_gm_std, cfg.speed_gm_time, n, dt)
         g_h, phi_h = self._gauss_markov(self._gm_heading, cfg.heading_gm_std,

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -292,4 +293,5 @@ class BeamStore:
 
     def save(self, path: str) -> None:
         """Write the beams as a compressed NumPy archive (one array per field)."""
-        np.savez_compressed(path, **self.as_dict())
+        arrays: dict[str, Any] = self.as_dict()
+        np.savez_compressed(path, **arrays)
