@@ -59,6 +59,7 @@ def test_nonmyopic_survey_paths_stay_in_the_area_and_respect_the_turning_radius(
                           p["viewpoint"][1] - p["start"][1]) >= radius - 1e-6
         assert p["length_ratio"] >= 1.0 - 1e-6
         assert p["layers"]["tree"] == "ok" and p["layers"]["heading"] == "ok"
+        assert p["viewpoint"] in p["candidates"] and len(p["candidates"]) >= q
         assert "swept_m2_per_m" in p and "flown_m" in p
     x0, y0, x1, y1 = scenario.area.bounds
     margin = FAST_BO.path_margin

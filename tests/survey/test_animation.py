@@ -1,3 +1,5 @@
+import json
+
 import pytest
 from PIL import Image
 
@@ -14,6 +16,9 @@ def test_the_time_lapse_has_one_frame_per_checkpoint(tmp_path):
     assert main(["survey", "--scenario", "synthetic", "--planner", "myopic", "--budget", "300",
                  *FAST, "--out", str(out)]) == 0
     checkpoints = len(list((out / "checkpoints").glob("map_*.pt")))
+    plans = [json.loads(line) for line in (out / "plans.jsonl").read_text().splitlines()]
+    # What the frames draw: each plan's viewpoint among the candidates it was chosen from.
+    assert all(p["viewpoint"] in p["candidates"] for p in plans[1:])
     gif, frames = animate_run(out)
     assert frames == checkpoints >= 3
     assert Image.open(gif).n_frames == checkpoints

@@ -258,6 +258,8 @@ class _BOPlanner:
                     if result.best is None:
                         raise PlanningFailure("the root could not be expanded in time")
                     viewpoint = np.array([result.best.pose.x, result.best.pose.y])
+                    record["candidates"] = [[round(c.pose.x, 3), round(c.pose.y, 3)]
+                                            for c in result.root_children]
                     tree_heading = result.best.pose.yaw
                     outcome = "full tree" if result.complete else "partial tree"
                     layers["tree"] = "ok" if result.complete else "partial"
@@ -270,8 +272,8 @@ class _BOPlanner:
             viewpoint = myopic_xy
             outcome = "myopic" if not self.use_tree else "myopic fallback"
             if not self.use_tree:
-                viewpoint, tree_heading, record["myopic_choice"] = self._myopic_choice(
-                    belief, start, myopic_xy)
+                viewpoint, tree_heading, record["myopic_choice"], record["candidates"] = \
+                    self._myopic_choice(belief, start, myopic_xy)
         if viewpoint is None:
             viewpoint = self._random_viewpoint(start)
             outcome = "random fallback"
@@ -306,14 +308,15 @@ class _BOPlanner:
 
     # --- tree callbacks -----------------------------------------------------------------
     def _myopic_choice(self, belief: Belief, start: Pose, ucb_optimum: np.ndarray
-                       ) -> tuple[np.ndarray, float, str]:
+                       ) -> tuple[np.ndarray, float, str, list[list[float]]]:
         """Among the UCB optimum and the frontier points, the one whose best edge is worth most
-        per metre: (viewpoint, arrival heading, which one)."""
+        per metre: (viewpoint, arrival heading, which one, all the candidates)."""
         frontier = self._frontier(belief, start)
         candidates = np.vstack([ucb_optimum[None], frontier])
         poses, values = self._best_edges(belief, start, candidates)
         k = int(np.argmax(self._score(values)))
-        return candidates[k], poses[k].yaw, "ucb optimum" if k == 0 else "frontier"
+        return (candidates[k], poses[k].yaw, "ucb optimum" if k == 0 else "frontier",
+                [[round(float(a), 3), round(float(b), 3)] for a, b in candidates])
 
     def _expand(self, node: Node) -> Expansion:
         belief: Belief = node.belief

@@ -54,6 +54,7 @@ class TreeResult:
 
     Attributes:
         best: the best root child, or ``None`` when the root could not be expanded.
+        root_children: every child of the root (the candidates the answer was chosen from).
         complete: every node above the maximum depth was expanded.
         nodes: nodes in the tree, root included.
         expansions: nodes expanded.
@@ -66,6 +67,7 @@ class TreeResult:
     expansions: int
     optimise_s: float
     condition_s: float
+    root_children: list[Node] = field(default_factory=list)
 
 
 @dataclass
@@ -131,7 +133,8 @@ class TreeSearch:
                 nodes += 1
             self._backup(leaf)
         best = max(root.children, key=lambda c: c.backed_up(self.gamma)) if root.children else None
-        return TreeResult(best, complete, nodes, expansions, optimise_s, condition_s)
+        return TreeResult(best, complete, nodes, expansions, optimise_s, condition_s,
+                          list(root.children))
 
     def _expandable(self, node: Node) -> bool:
         if node.depth >= self.max_depth:

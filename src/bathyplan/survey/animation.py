@@ -1,6 +1,7 @@
 """A time-lapse of a finished run (``bathyplan animate``): one frame per map checkpoint with the
-ground truth, the posterior mean and the posterior sigma, the path flown so far and the current
-plan's viewpoint, as an animated GIF (Pillow, through matplotlib)."""
+ground truth, the posterior mean and the posterior sigma, the path flown so far, the current
+plan's viewpoint (star) and the candidates it was chosen from (rings), as an animated GIF
+(Pillow, through matplotlib)."""
 
 from __future__ import annotations
 
@@ -63,6 +64,7 @@ def animate_run(run: Path, out: Path | None = None, fps: float = 4.0) -> tuple[P
     fig.colorbar(images[2], ax=axes[2], shrink=0.8)
     paths = [ax.plot([], [], "w-", lw=0.8)[0] for ax in axes]
     targets = [ax.plot([], [], "r*", ms=9)[0] for ax in axes]
+    options = [ax.plot([], [], "o", mfc="none", mec="red", ms=6)[0] for ax in axes]
     header = fig.suptitle("")
 
     def frame(k: int) -> list:
@@ -75,12 +77,15 @@ def animate_run(run: Path, out: Path | None = None, fps: float = 4.0) -> tuple[P
         images[2].set_clim(0, np.nanpercentile(sigma, 99) if k == 0 else images[2].norm.vmax)
         flown = trajectory[trajectory[:, 1] <= distance]
         current = [p for p in plans if p.get("distance", 0.0) <= distance and "viewpoint" in p]
-        for line, star in zip(paths, targets, strict=True):
+        candidates = np.asarray(current[-1].get("candidates", []) if current else [],
+                                dtype=float).reshape(-1, 2)
+        for line, star, ring in zip(paths, targets, options, strict=True):
             line.set_data(flown[:, 2], flown[:, 3])
             star.set_data(*([current[-1]["viewpoint"][0]], [current[-1]["viewpoint"][1]])
                           if current else ([], []))
+            ring.set_data(candidates[:, 0], candidates[:, 1])
         header.set_text(f"{scenario.name}: {distance:.0f} m flown")
-        return [*images, *paths, *targets, header]
+        return [*images, *paths, *targets, *options, header]
 
     animation = FuncAnimation(fig, frame, frames=len(checkpoints), blit=False)
     out = out or run / "timelapse.gif"
