@@ -184,7 +184,13 @@ def test_bad_input_is_one_line_and_exit_2(inputs, name):
     before = set(inputs.rglob("summary.json"))
     proc = subprocess.run([BATHYPLAN, *argv], capture_output=True, text=True, timeout=120)
     lines = proc.stderr.strip().splitlines()
+    # A loader's note on what it assumed (the depth sign, a reprojection) may come first: it
+    # can be what explains the error. The error itself is one line, the last.
+    notes = [line for line in lines[:-1] if line.startswith("bathyplan: ") and
+             not line.startswith("bathyplan: error")]
     assert proc.returncode == 2, proc.stderr[-2000:]
-    assert "Traceback" not in proc.stderr and len(lines) == 1, proc.stderr[-2000:]
-    assert lines[0].startswith("bathyplan") and message in lines[0]
+    assert "Traceback" not in proc.stderr and len(notes) == len(lines) - 1, proc.stderr[-2000:]
+    assert lines[-1].startswith("bathyplan") and message in lines[-1]
+    if name == "grid above water":
+        assert "no value is negative" in notes[0] and "--depth-positive-down" in notes[0]
     assert set(inputs.rglob("summary.json")) == before  # nothing that looks finished
