@@ -154,10 +154,10 @@ class _BOPlanner:
         distance = np.hypot(xx - pose.x, yy - pose.y)
         keep = distance >= self.exclusion_radius
         points = []
-        for field in (sigma, dense):
+        for surface in (sigma, dense):
             if not keep.any():
                 break
-            best = keep & (field >= field[keep].max() - 0.02)
+            best = keep & (surface >= surface[keep].max() - 0.02)
             k = np.unravel_index(int(np.argmin(np.where(best, distance, np.inf))), xx.shape)
             points.append([xx[k], yy[k]])
         return np.unique(np.array(points, dtype=np.float64).reshape(-1, 2), axis=0)
