@@ -8,11 +8,13 @@ which starts at the end pose of the current one, so the vehicle never stops and 
 gap. The survey ends when the planner has no more paths or the distance budget is spent.
 
 The planner, the map and the beams sit in a :class:`~bathyplan.survey.live.LiveSession`, the
-object a real vehicle would talk to; the loop plays the vehicle. After each chunk it hands the
-session the chunk's beams, calls the observers' ``before_training`` (if they have one), has the
-session train the map for the chunk's duration, then calls the observers. ``chunks.csv`` (when
-``chunk_log`` is given) records each chunk's end, so a replay through a session can feed the
-same beams in the same batches (``examples/replay_run.py``).
+object a real vehicle would talk to; :class:`SurveyLoop` plays the vehicle. After each chunk it
+hands the session the chunk's beams, calls the observers' ``before_training`` (if they have
+one), has the session train the map for the chunk's duration, then calls the observers. The
+progress bar (:class:`ProgressBar`), the plan log (:class:`PlanLog`), the chunk log
+(:class:`ChunkLog`: each chunk's end, so a replay through a session can feed the same beams in
+the same batches, ``examples/replay_run.py``) and the map's metrics
+(:class:`~bathyplan.survey.mapping.SurveyMapper`) are such observers.
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,7 @@ class ChunkEvent:
         distance: distance travelled at the end of the chunk, m.
         duration: simulated seconds the chunk spans.
         coverage: share of the area swept so far.
+        pings_total, beams_total: pings flown and beams stored so far.
     """
 
     beams: Beams
@@ -61,6 +63,8 @@ class ChunkEvent:
     distance: float
     duration: float
     coverage: float
+    pings_total: int = 0
+    beams_total: int = 0
 
 
 @dataclass
@@ -107,18 +111,261 @@ class _TrajectoryLog:
 CHUNK_FIELDS = ("pings_end", "beams_end", "duration_s")
 
 
+class ProgressBar:
+    """Observer: a tqdm bar of the distance flown, with the beams and coverage so far."""
+
+    def __init__(self, name: str, total: float | None, enabled: bool = True) -> None:
+        self._bar = tqdm(total=round(total) if total else None, unit="m", disable=not enabled,
+                         desc=f"{name} survey", dynamic_ncols=True,
+                         bar_format=("{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} m "
+                                     "[{elapsed}<{remaining}{postfix}]") if total else
+                         "{desc}: {n:.0f} m [{elapsed}{postfix}]")
+        self._distance = 0.0
+
+    def __call__(self, event: ChunkEvent) -> None:
+        step = event.distance - self._distance
+        self._distance = event.distance
+        if self._bar.total is not None and self._bar.n + step > self._bar.total:
+            self._bar.total = math.ceil(self._bar.n + step)
+        self._bar.update(step)
+        self._bar.set_postfix_str(f"beams {event.beams_total:,} cov "
+                                  f"{100 * event.coverage:.1f}%", refresh=False)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+class PlanLog:
+    """Observer: appends each plan's record to a JSON-lines file once its path is flown, so the
+    log is complete line by line even if the run dies."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __call__(self, event: ChunkEvent) -> None:
+        """Chunks are not logged here."""
+
+    def plan_flown(self, record: dict[str, Any]) -> None:
+        with self.path.open("a") as fh:
+            fh.write(json.dumps(record) + "\n")
+
+
+class ChunkLog:
+    """Observer: each chunk's end (:data:`CHUNK_FIELDS`) as CSV, what a replay needs."""
+
+    def __init__(self, path: Path) -> None:
+        self._file = path.open("w")
+        self._file.write(",".join(CHUNK_FIELDS) + "\n")
+
+    def __call__(self, event: ChunkEvent) -> None:
+        self._file.write(f"{event.pings_total},{event.beams_total},{event.duration!r}\n")
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class SurveyLoop:
+    """The simulated vehicle: flies the session's paths ping by ping, in chunks.
+
+    Observers are called with each chunk's :class:`ChunkEvent` after the map has trained on it;
+    an observer may also have ``before_training(event)`` (called once the chunk's beams reached
+    the map, before its training), ``plan_flown(record)`` (a plan's record once its path is
+    flown, with ``flown_m`` and ``swept_m2_per_m``) and ``close()`` (at the end, even after an
+    error).
+
+    Args:
+        scenario: seabed, area and start pose.
+        session: the planner, the map and the beams (:class:`~bathyplan.survey.live.LiveSession`).
+        config: vehicle, sonar, drift and loop settings; ``config.survey.seed`` seeds everything.
+        observers: see above.
+        stop_every: chunks end at every multiple of this distance (m), so that observers see
+            the survey exactly at those distances (metric checkpoints).
+    """
+
+    def __init__(self, scenario: Scenario, session: LiveSession, config: RunConfig,
+                 observers: list[Any] | None = None, stop_every: float | None = None) -> None:
+        self.scenario = scenario
+        self.session = session
+        self.config = config
+        self.observers = list(observers or [])
+        self.stop_every = stop_every
+        cfg = config.survey
+        self._rng = np.random.default_rng(cfg.seed)
+        self.dt = 1.0 / config.sonar.ping_rate
+        self.ds = config.vehicle.speed * self.dt
+        self.budget = math.inf if cfg.budget is None else cfg.budget
+        self._budget_pings = math.inf if cfg.budget is None else math.ceil(
+            cfg.budget / self.ds - 1e-9)
+        self._chunk_pings = max(1, round(cfg.chunk_duration * config.sonar.ping_rate))
+        self._trajectory_stride = max(1, round(config.sonar.ping_rate / cfg.trajectory_rate))
+        self._drift = DriftSimulator(config.navigation, config.vehicle.speed, self._rng)
+        self._sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth, self._rng)
+        self._coverage = CoverageTracker(scenario.bathymetry, scenario.area, self.ds)
+        self._log = _TrajectoryLog()
+        self.plans: list[dict[str, Any]] = []
+        self.paths: list[DubinsPath] = []
+        self.pings = 0
+        self._flown: dict[str, Any] = {"index": 0, "distance": 0.0, "coverage": 0.0}
+
+    @property
+    def distance(self) -> float:
+        """Distance flown so far, m."""
+        return self.pings * self.ds
+
+    def run(self) -> SurveyResult:
+        """Fly until the planner has no more paths or the budget is spent."""
+        wall_start = time.perf_counter()
+        try:
+            end_reason = self._fly()
+        finally:
+            for observer in self.observers:
+                if hasattr(observer, "close"):
+                    observer.close()
+        coverage = self._coverage
+        return SurveyResult(
+            trajectory=self._log.arrays(), beams=self.session.beams, plans=self.plans,
+            paths=self.paths, distance=self.distance, duration=self.pings * self.dt,
+            coverage=coverage.fraction, end_reason=end_reason,
+            wall_time=time.perf_counter() - wall_start,
+            coverage_grid=coverage.covered & coverage.area_mask)
+
+    def _fly(self) -> str:
+        cfg = self.config.survey
+        current = self._request_plan(self.scenario.start, math.inf)  # before: no time limit
+        if current is None:
+            raise RuntimeError(f"planner {self.session.planner.name!r} returned no path from "
+                               f"the start pose")
+        pending: DubinsPath | None = None
+        planner_done = False
+        s_on_path = 0.0
+        end_reason = "pattern complete"
+        while True:
+            remaining_on_path = current.length - s_on_path
+            if pending is None and not planner_done and remaining_on_path <= cfg.replan_distance:
+                pending = self._request_plan(current.end,
+                                             remaining_on_path / self.config.vehicle.speed)
+                planner_done = pending is None
+            if remaining_on_path <= 1e-9:
+                if pending is None:
+                    break
+                self._close_plan()
+                s_on_path -= current.length
+                current, pending = pending, None
+                continue
+            pings_to_end = math.ceil((remaining_on_path - 1e-9) / self.ds)
+            pings_to_replan = (math.ceil((remaining_on_path - cfg.replan_distance) / self.ds)
+                               if pending is None and not planner_done else math.inf)
+            pings_to_stop = math.inf
+            if self.stop_every:
+                next_stop = (math.floor(self.distance / self.stop_every + 1e-9) + 1) \
+                    * self.stop_every
+                pings_to_stop = max(1, math.ceil(next_stop / self.ds - 1e-9) - self.pings)
+            n = int(min(self._chunk_pings, pings_to_end, max(pings_to_replan, 1),
+                        self._budget_pings - self.pings, pings_to_stop))
+            if n <= 0:
+                end_reason = "budget reached"
+                break
+            self._chunk(current, s_on_path, n)
+            s_on_path += n * self.ds
+            if self.pings >= self._budget_pings:
+                end_reason = "budget reached"
+                break
+        self._close_plan()
+        while self._flown["index"] < len(self.plans):  # planned, never flown (budget ran out)
+            self._close_plan()
+        return end_reason
+
+    def _chunk(self, path: DubinsPath, s_on_path: float, n: int) -> None:
+        """Fly n pings along ``path`` from arc length ``s_on_path``."""
+        dt, ds = self.dt, self.ds
+        navigation = self._drift.propagate(path.sample(s_on_path + ds * np.arange(n)), dt)
+        beams = self._sonar.ping(navigation)
+        self.session.add_beams(beams.x, beams.y, beams.z, beams.omega)
+        self._coverage.add(beams.true_xy, beams.pings)
+        stored = len(self.session.beams)
+        ping_ids = self.pings + np.arange(n)
+        keep = ping_ids % self._trajectory_stride == 0
+        if keep.any():
+            cov = navigation.covariance[keep]
+            beams_before = np.searchsorted(beams.pings, np.nonzero(keep)[0])
+            self._log.add(time=ping_ids[keep] * dt, distance=ping_ids[keep] * ds,
+                          beams=stored - len(beams) + beams_before,
+                          est_x=navigation.estimated[keep, 0],
+                          est_y=navigation.estimated[keep, 1],
+                          est_yaw=navigation.estimated[keep, 2], true_x=navigation.true[keep, 0],
+                          true_y=navigation.true[keep, 1], true_yaw=navigation.true[keep, 2],
+                          cov_xx=cov[:, 0, 0], cov_xy=cov[:, 0, 1], cov_yy=cov[:, 1, 1],
+                          cov_yawyaw=cov[:, 2, 2])
+        self.pings += n
+        event = ChunkEvent(beams, self.pings * dt, self.distance, n * dt,
+                           self._coverage.fraction, self.pings, stored)
+        for observer in self.observers:
+            if hasattr(observer, "before_training"):
+                observer.before_training(event)
+        self.session.train_for(n * dt)
+        for observer in self.observers:
+            observer(event)
+
+    def _request_plan(self, start_pose, time_available: float) -> DubinsPath | None:
+        cfg = self.config.survey
+        t0 = time.perf_counter()
+        if cfg.clock == "wall":
+            deadline = t0 + time_available / cfg.hardware_factor
+        else:
+            deadline = fixed_clock_deadline(time_available, cfg.fixed_plan_time)
+        sim_time = self.pings * self.dt
+        plan = self.session.next_path(start_pose, deadline, distance=self.distance,
+                                      time_s=sim_time,
+                                      remaining_budget=self.budget - self.distance)
+        elapsed = time.perf_counter() - t0
+        if plan is None:
+            return None
+        if plan.path.length < self.ds:
+            raise RuntimeError(f"planner {self.session.planner.name!r} returned a path of "
+                               f"{plan.path.length:.3g} m, shorter than one ping step")
+        record = {"index": len(self.plans), "time": round(sim_time, 3),
+                  "distance": round(self.distance, 3),
+                  "start": [round(v, 4) for v in (start_pose.x, start_pose.y, start_pose.yaw)],
+                  "path_length": round(plan.path.length, 3), **plan.record}
+        record["time_available_s"] = round(time_available, 3) if math.isfinite(
+            time_available) else None
+        if cfg.clock == "wall" and elapsed * cfg.hardware_factor > time_available:
+            record["late_s"] = round(elapsed * cfg.hardware_factor - time_available, 3)
+        self.plans.append(record)
+        self.paths.append(plan.path)
+        return plan.path
+
+    def _close_plan(self) -> None:
+        """The oldest plan not yet closed has been flown: what it achieved, to the observers."""
+        flown = self._flown
+        k = flown["index"]
+        if k >= len(self.plans):
+            return
+        fraction = self._coverage.fraction
+        length = self.distance - flown["distance"]
+        record = self.plans[k]
+        record["flown_m"] = round(length, 3)
+        record["swept_m2_per_m"] = round(
+            (fraction - flown["coverage"]) * self.scenario.area.size_m2 / length, 4) \
+            if length > 0 else 0.0
+        for observer in self.observers:
+            if hasattr(observer, "plan_flown"):
+                observer.plan_flown(record)
+        flown.update(index=k + 1, distance=self.distance, coverage=fraction)
+
+
 def run_survey(
     scenario: Scenario,
     planner: Planner | LiveSession,
     config: RunConfig,
     progress: bool = False,
     expected_distance: float | None = None,
-    observers: list[Callable[[ChunkEvent], None]] | None = None,
+    observers: list[Any] | None = None,
     stop_every: float | None = None,
     plan_log: Path | None = None,
     chunk_log: Path | None = None,
 ) -> SurveyResult:
-    """Simulate a survey.
+    """Simulate a survey: a :class:`SurveyLoop` with the usual observers.
 
     Args:
         scenario: seabed, area and start pose.
@@ -126,173 +373,20 @@ def run_survey(
         config: vehicle, sonar, drift and loop settings; ``config.survey.seed`` seeds everything.
         progress: show a progress bar on stderr.
         expected_distance: the progress bar's total, m (default: the budget, if any).
-        observers: called after every chunk of pings with its :class:`ChunkEvent`.
-        stop_every: chunks end at every multiple of this distance (m), so that observers see
-            the survey exactly at those distances (metric checkpoints).
-        plan_log: a JSON-lines file that each plan's record is appended to as it is made.
+        observers: see :class:`SurveyLoop`.
+        stop_every: chunks end at every multiple of this distance (m).
+        plan_log: a JSON-lines file that each plan's record is appended to once it is flown.
         chunk_log: a CSV file of each chunk's end (:data:`CHUNK_FIELDS`), for replays.
 
     Returns:
         The survey's trajectories, beams, plans and summary numbers.
     """
-    wall_start = time.perf_counter()
-    cfg = config.survey
-    rng = np.random.default_rng(cfg.seed)
-    dt = 1.0 / config.sonar.ping_rate
-    ds = config.vehicle.speed * dt
-    budget = math.inf if cfg.budget is None else cfg.budget
-    budget_pings = math.inf if cfg.budget is None else math.ceil(cfg.budget / ds - 1e-9)
-    chunk_pings = max(1, round(cfg.chunk_duration * config.sonar.ping_rate))
-    trajectory_stride = max(1, round(config.sonar.ping_rate / cfg.trajectory_rate))
-
     session = planner if isinstance(planner, LiveSession) else LiveSession(scenario.area, planner)
-    planner = session.planner
-    drift = DriftSimulator(config.navigation, config.vehicle.speed, rng)
-    sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth, rng)
-    store = session.beams
-    coverage = CoverageTracker(scenario.bathymetry, scenario.area, ds)
-    log = _TrajectoryLog()
-    plans: list[dict[str, Any]] = []
-    paths: list[DubinsPath] = []
-    observers = observers or []
-
-    pings_done = 0
-    sim_time = 0.0
-
-    def request_plan(start_pose, time_available: float) -> DubinsPath | None:
-        t0 = time.perf_counter()
-        if cfg.clock == "wall":
-            deadline = t0 + time_available / cfg.hardware_factor
-        else:
-            deadline = fixed_clock_deadline(time_available, cfg.fixed_plan_time)
-        plan = session.next_path(start_pose, deadline, distance=pings_done * ds, time_s=sim_time,
-                                 remaining_budget=budget - pings_done * ds)
-        elapsed = time.perf_counter() - t0
-        if plan is None:
-            return None
-        if plan.path.length < ds:
-            raise RuntimeError(f"planner {planner.name!r} returned a path of "
-                               f"{plan.path.length:.3g} m, shorter than one ping step")
-        record = {"index": len(plans), "time": round(sim_time, 3),
-                  "distance": round(pings_done * ds, 3),
-                  "start": [round(v, 4) for v in (start_pose.x, start_pose.y, start_pose.yaw)],
-                  "path_length": round(plan.path.length, 3), **plan.record}
-        record["time_available_s"] = round(time_available, 3) if math.isfinite(
-            time_available) else None
-        if cfg.clock == "wall" and elapsed * cfg.hardware_factor > time_available:
-            record["late_s"] = round(elapsed * cfg.hardware_factor - time_available, 3)
-        plans.append(record)
-        paths.append(plan.path)
-        return plan.path
-
-    # Each plan's line is written once its path has been flown (or the survey ended), with
-    # the new seabed it swept, so the log is complete line by line even if the run dies.
-    area_m2 = scenario.area.size_m2
-    flown: dict[str, Any] = {"index": 0, "distance": 0.0, "coverage": 0.0}
-
-    def close_plan(distance: float, fraction: float) -> None:
-        k = flown["index"]
-        if k >= len(plans):
-            return
-        length = distance - flown["distance"]
-        plans[k]["flown_m"] = round(length, 3)
-        plans[k]["swept_m2_per_m"] = round(
-            (fraction - flown["coverage"]) * area_m2 / length, 4) if length > 0 else 0.0
-        if plan_log is not None:
-            with plan_log.open("a") as fh:
-                fh.write(json.dumps(plans[k]) + "\n")
-        flown.update(index=k + 1, distance=distance, coverage=fraction)
-
-    current = request_plan(scenario.start, math.inf)  # before the survey: no time limit
-    if current is None:
-        raise RuntimeError(f"planner {planner.name!r} returned no path from the start pose")
-    pending: DubinsPath | None = None
-    planner_done = False
-    s_on_path = 0.0
-    end_reason = "pattern complete"
-    total = expected_distance or cfg.budget
-    bar = tqdm(total=round(total) if total else None, unit="m", disable=not progress,
-               desc=f"{planner.name} survey", dynamic_ncols=True,
-               bar_format=("{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} m "
-                           "[{elapsed}<{remaining}{postfix}]") if total else
-                          "{desc}: {n:.0f} m [{elapsed}{postfix}]")
-    chunk_file = chunk_log.open("w") if chunk_log is not None else None
-    if chunk_file is not None:
-        chunk_file.write(",".join(CHUNK_FIELDS) + "\n")
-    try:
-        while True:
-            remaining_on_path = current.length - s_on_path
-            if pending is None and not planner_done and remaining_on_path <= cfg.replan_distance:
-                pending = request_plan(current.end, remaining_on_path / config.vehicle.speed)
-                planner_done = pending is None
-            if remaining_on_path <= 1e-9:
-                if pending is None:
-                    break
-                close_plan(pings_done * ds, coverage.fraction)
-                s_on_path -= current.length
-                current, pending = pending, None
-                continue
-            pings_to_end = math.ceil((remaining_on_path - 1e-9) / ds)
-            pings_to_replan = (math.ceil((remaining_on_path - cfg.replan_distance) / ds)
-                               if pending is None and not planner_done else math.inf)
-            pings_to_stop = math.inf
-            if stop_every:
-                next_stop = (math.floor(pings_done * ds / stop_every + 1e-9) + 1) * stop_every
-                pings_to_stop = max(1, math.ceil(next_stop / ds - 1e-9) - pings_done)
-            n = int(min(chunk_pings, pings_to_end, max(pings_to_replan, 1),
-                        budget_pings - pings_done, pings_to_stop))
-            if n <= 0:
-                end_reason = "budget reached"
-                break
-            s = s_on_path + ds * np.arange(n)
-            navigation = drift.propagate(current.sample(s), dt)
-            beams = sonar.ping(navigation)
-            session.add_beams(beams.x, beams.y, beams.z, beams.omega)
-            coverage.add(beams.true_xy, beams.pings)
-
-            ping_ids = pings_done + np.arange(n)
-            keep = ping_ids % trajectory_stride == 0
-            if keep.any():
-                cov = navigation.covariance[keep]
-                beams_before = np.searchsorted(beams.pings, np.nonzero(keep)[0])
-                log.add(time=ping_ids[keep] * dt, distance=ping_ids[keep] * ds,
-                        beams=len(store) - len(beams) + beams_before,
-                        est_x=navigation.estimated[keep, 0], est_y=navigation.estimated[keep, 1],
-                        est_yaw=navigation.estimated[keep, 2], true_x=navigation.true[keep, 0],
-                        true_y=navigation.true[keep, 1], true_yaw=navigation.true[keep, 2],
-                        cov_xx=cov[:, 0, 0], cov_xy=cov[:, 0, 1], cov_yy=cov[:, 1, 1],
-                        cov_yawyaw=cov[:, 2, 2])
-            pings_done += n
-            sim_time = pings_done * dt
-            s_on_path += n * ds
-            event = ChunkEvent(beams, sim_time, pings_done * ds, n * dt, coverage.fraction)
-            for observer in observers:
-                if hasattr(observer, "before_training"):
-                    observer.before_training(event)
-            session.train_for(n * dt)
-            for observer in observers:
-                observer(event)
-            if chunk_file is not None:
-                chunk_file.write(f"{pings_done},{len(store)},{n * dt!r}\n")
-            if bar.total is not None and bar.n + n * ds > bar.total:
-                bar.total = math.ceil(bar.n + n * ds)
-            bar.update(n * ds)
-            bar.set_postfix_str(f"beams {len(store):,} cov {100 * coverage.fraction:.1f}%",
-                                refresh=False)
-            if pings_done >= budget_pings:
-                end_reason = "budget reached"
-                break
-    finally:
-        bar.close()
-        if chunk_file is not None:
-            chunk_file.close()
-    close_plan(pings_done * ds, coverage.fraction)
-    while flown["index"] < len(plans):  # planned but never flown (the budget ran out)
-        close_plan(pings_done * ds, coverage.fraction)
-
-    return SurveyResult(
-        trajectory=log.arrays(), beams=store, plans=plans, paths=paths,
-        distance=pings_done * ds, duration=sim_time, coverage=coverage.fraction,
-        end_reason=end_reason, wall_time=time.perf_counter() - wall_start,
-        coverage_grid=coverage.covered & coverage.area_mask,
-    )
+    watchers: list[Any] = list(observers or [])
+    if plan_log is not None:
+        watchers.append(PlanLog(plan_log))
+    if chunk_log is not None:
+        watchers.append(ChunkLog(chunk_log))
+    watchers.append(ProgressBar(session.planner.name, expected_distance or config.survey.budget,
+                                enabled=progress))
+    return SurveyLoop(scenario, session, config, watchers, stop_every).run()
