@@ -238,10 +238,13 @@ def test_killing_only_the_main_process_stops_the_workers(tmp_path):
 def test_sigint_stops_the_campaign_and_a_resume_loses_and_repeats_nothing(tmp_path):
     out = tmp_path / "camp"
     argv = [sys.executable, "-m", "bathyplan.cli.main", *_campaign(tmp_path, out)]
+    argv[argv.index("150")] = "300"
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
+    # A myopic run's first plan is logged 60 m into it, so one is surely in flight; the
+    # lawn-mower's first line is longer than the budget and is logged only as its run ends.
     deadline = time.time() + 240
-    while time.time() < deadline and len(list((out / ".incomplete").glob("*/plans.jsonl"))) < 1:
+    while time.time() < deadline and not list((out / ".incomplete").glob("*myopic*/plans.jsonl")):
         time.sleep(0.1)
     os.kill(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=30) == 130 and "interrupted" in proc.stderr.read()
