@@ -239,8 +239,11 @@ def test_sigint_stops_the_campaign_and_a_resume_loses_and_repeats_nothing(tmp_pa
     out = tmp_path / "camp"
     argv = [sys.executable, "-m", "bathyplan.cli.main", *_campaign(tmp_path, out)]
     argv[argv.index("150")] = "300"
+    # SIGINT as a terminal sends it, even when this suite runs in a background job (which starts
+    # its children with SIGINT ignored, and Python then installs no KeyboardInterrupt handler).
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     # A myopic run's first plan is logged 60 m into it, so one is surely in flight; the
     # lawn-mower's first line is longer than the budget and is logged only as its run ends.
     deadline = time.time() + 240
