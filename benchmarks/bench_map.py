@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from bathyplan.config import RunConfig
+from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.registry import make_planner
 from bathyplan.survey.loop import run_survey
@@ -43,12 +44,13 @@ BASELINE_REF = "f28a40a"  # the map standardised by its first beams, inducing po
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _survey(src: Path, scenario: str, out: Path) -> float:
+def _survey(src: Path, scenario: str, out: Path, device: str = "cpu") -> float:
     """Run ``bathyplan survey`` from the package in ``src``; returns the wall time in s."""
     env = {**os.environ, "PYTHONPATH": str(src), "OMP_NUM_THREADS": "1"}
     t0 = time.perf_counter()
+    device_flag = [] if device == "cpu" else ["--device", device]
     subprocess.run([sys.executable, "-m", "bathyplan.cli.main", "survey", "--scenario", scenario,
-                    "--planner", "lawnmower", "--seed", "0", "--out", str(out)],
+                    "--planner", "lawnmower", "--seed", "0", "--out", str(out), *device_flag],
                    env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
@@ -96,7 +98,12 @@ def main() -> None:
     parser.add_argument("--profiles", default="dvl-ins,dead-reckoning,usbl",
                         help="navigation profiles for (d)")
     parser.add_argument("--skip", default="", help="parts to skip, e.g. 'a,b,c'")
+    parser.add_argument("--device", default="cpu", help="torch device of the maps (cpu, cuda)")
     args = parser.parse_args()
+    try:
+        MapConfig(device=args.device)  # a device that is not there: one line, before any work
+    except ConfigError as exc:
+        parser.error(str(exc))
     scenario = load_scenario("sh2007-5ha")
     base = RunConfig()
     budget = base.replace("survey", budget=600.0)
@@ -107,19 +114,19 @@ def main() -> None:
         skip.add("c")
         args.offline_steps = min(args.offline_steps, 1000)
     if "a" not in skip:
-        _part_a(scenario, beams)
+        _part_a(scenario, beams, args.device)
     if "b" not in skip:
-        _part_b(scenario, beams, args.quick)
+        _part_b(scenario, beams, args.quick, args.device)
     if "c" not in skip:
         _part_c(args)
     if "d" not in skip:
         _part_d(args, base)
 
 
-def _part_a(scenario, beams) -> None:
-    print("(a) training step, M = 1024, 250 inducing points")
+def _part_a(scenario, beams, device: str) -> None:
+    print(f"(a) training step, M = 1024, 250 inducing points, on {device}")
     for label, ui in (("uncertain inputs", True), ("deterministic (baseline)", False)):
-        online = _trained(scenario, beams, MapConfig(uncertain_inputs=ui), 20)
+        online = _trained(scenario, beams, MapConfig(uncertain_inputs=ui, device=device), 20)
         times = []
         for _ in range(5):
             t0 = time.perf_counter()
@@ -128,9 +135,9 @@ def _part_a(scenario, beams) -> None:
         print(f"    {label:<26} {statistics.median(times):7.2f} ms/step (median of 5 x 40)")
 
 
-def _part_b(scenario, beams, quick: bool) -> None:
-    print("(b) prediction of 10^6 points")
-    online = _trained(scenario, beams, MapConfig(), 200)
+def _part_b(scenario, beams, quick: bool, device: str) -> None:
+    print(f"(b) prediction of 10^6 points, on {device}")
+    online = _trained(scenario, beams, MapConfig(device=device), 200)
     rng = np.random.default_rng(0)
     x0, y0, x1, y1 = scenario.area.bounds
     px, py = rng.uniform(x0, x1, 10**6), rng.uniform(y0, y1, 10**6)
@@ -158,7 +165,7 @@ def _part_c(args) -> None:
             for name in args.scenarios.split(","):
                 for label, src in (("baseline", worktree / "src"), ("now", ROOT / "src")):
                     out = Path(tmp) / f"{label}-{name}"
-                    _survey(src, name, out)
+                    _survey(src, name, out, args.device)
                     print(_survey_row(label, name, out), flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
@@ -176,7 +183,8 @@ def _part_d(args, base) -> None:
             beams = _collect(world, config)
             rmse, lengthscale = {}, 0.0
             for ui in (True, False):
-                online = _trained(world, beams, MapConfig(uncertain_inputs=ui), args.offline_steps)
+                online = _trained(world, beams, MapConfig(uncertain_inputs=ui, device=args.device),
+                                  args.offline_steps)
                 rmse[ui] = evaluator(online)["rmse_m"]
                 lengthscale = online.lengthscale_m if ui else lengthscale
             spread = np.sqrt(0.5 * (beams["omega_xx"] + beams["omega_yy"]))

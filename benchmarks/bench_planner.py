@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from bathyplan.config import MetricsConfig, RunConfig
+from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.registry import make_planner
@@ -51,11 +52,16 @@ def main() -> None:
     parser.add_argument("--slow-steps", type=int, default=3000)
     parser.add_argument("--slow-lr", type=float, default=0.05)
     parser.add_argument("--real-beams", type=int, default=2000)
+    parser.add_argument("--device", default="cpu", help="torch device of the map (cpu, cuda)")
     args = parser.parse_args()
+    try:
+        MapConfig(device=args.device)  # a device that is not there: one line, before any work
+    except ConfigError as exc:
+        parser.error(str(exc))
 
     scenario = load_scenario("sh2007-5ha")
     config = RunConfig().replace("survey", budget=args.warmup)
-    online = scenario_map(scenario, MapConfig(), seed=0)
+    online = scenario_map(scenario, MapConfig(device=args.device), seed=0)
     mapper = SurveyMapper(scenario, online, MetricsConfig(interval=1e9, stride=8))
     run_survey(scenario, LiveSession(scenario.area, make_planner("lawnmower", scenario, config),
                                      online), config, observers=[mapper])
@@ -101,7 +107,7 @@ def main() -> None:
 
     # The last iterate, not an average: the slow way is judged on where its optimiser ended.
     slow_map = scenario_map(scenario, MapConfig(dtype="float64", uncertain_inputs=False,
-                                                average_decay=0.0), seed=0)
+                                                average_decay=0.0, device=args.device), seed=0)
     slow_map.model.load_state_dict(online.model.state_dict())
     slow_map.likelihood.load_state_dict(online.likelihood.state_dict())
     slow_map.model.double()
