@@ -28,6 +28,7 @@ from bathyplan.planners.registry import make_planner
 from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.live import LiveSession, fixed_clock_deadline
 from bathyplan.survey.mapping import scenario_map
+from bathyplan.survey.outputs import read_plans
 
 
 def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
@@ -46,7 +47,7 @@ def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
                   for r in csv.DictReader(fh)]
     poses = np.loadtxt(run_dir / "trajectory_estimated.csv", delimiter=",", skiprows=1,
                        usecols=(0, 2, 3, 4), ndmin=2)
-    recorded = [json.loads(line) for line in (run_dir / "plans.jsonl").read_text().splitlines()]
+    recorded = read_plans(run_dir / "plans.jsonl")
 
     dt = 1.0 / config.sonar.ping_rate
     ds = config.vehicle.speed * dt

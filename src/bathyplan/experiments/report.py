@@ -27,6 +27,7 @@ import numpy as np
 
 from bathyplan.errors import DataError
 from bathyplan.survey.mapping import read_metrics, scenario_map
+from bathyplan.survey.outputs import read_plans
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
           ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
@@ -56,28 +57,6 @@ def _read_json(path: Path) -> dict:
     if not isinstance(value, dict) or not isinstance(value.get("distance_m"), int | float):
         raise DataError(f"{path}: not a bathyplan run summary")
     return value
-
-
-def read_plans(path: Path) -> list[dict]:
-    """A run's plan records (one JSON object per line).
-
-    Raises:
-        DataError: the file is missing or a line is not a JSON object.
-    """
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read the plans ({exc})") from None
-    plans = []
-    for number, line in enumerate(lines, 1):
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            record = None
-        if not isinstance(record, dict):
-            raise DataError(f"{path}, line {number}: not a plan record")
-        plans.append(record)
-    return plans
 
 
 def distance_to_finish(metrics: dict[str, np.ndarray], threshold: float) -> float:

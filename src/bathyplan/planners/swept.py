@@ -121,10 +121,15 @@ class SweptCells:
         """The map's relative sigma, raised towards at least 1 (unseen seabed) where no beam has
         been: at points (``block`` None), or over the ``block``-metre lattice cell holding each
         point, in proportion to the share of it no beam has reached."""
-        unseen = np.maximum(sigma, 1.0)
         if block is None:
-            return np.where(self.swept(x, y), sigma, unseen)
-        return sigma + (unseen - sigma) * self.unswept_fraction(x, y, block)
+            return np.where(self.swept(x, y), sigma, np.maximum(sigma, 1.0))
+        return raised_sigma(sigma, self.unswept_fraction(x, y, block))
+
+
+def raised_sigma(sigma: np.ndarray, unseen_share: np.ndarray) -> np.ndarray:
+    """Relative sigma raised towards at least 1 (unseen seabed) in proportion to the share of a
+    cell no beam has reached."""
+    return sigma + (np.maximum(sigma, 1.0) - sigma) * unseen_share
 
 
 def effective_sigma(swept: SweptCells | None, x: np.ndarray, y: np.ndarray,

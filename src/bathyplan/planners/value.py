@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bathyplan.planners.base import MapPosterior
-from bathyplan.planners.swept import SweptCells, effective_sigma
+from bathyplan.planners.swept import SweptCells, effective_sigma, raised_sigma
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.sonar import starboard
 from bathyplan.world.vehicle import DubinsPath
@@ -183,23 +183,26 @@ def path_values(
         + (flat_cells[:, 1] - low[1])
     code = np.unique(code)
     cell_code, path_index = code % (span[0] * span[1]), code // (span[0] * span[1])
-    keys = np.column_stack([path_index, cell_code // span[1] + low[0], cell_code % span[1] + low[1]])
+    # The distinct cells over all paths, each predicted (and looked up) once.
+    unique_code, cell_index = np.unique(cell_code, return_inverse=True)
+    unique_cells = np.column_stack([unique_code // span[1] + low[0], unique_code % span[1] + low[1]])
+    centres = (unique_cells + 0.5) * settings.cell
+    unseen_share = None if swept is None else swept.unswept_fraction(
+        centres[:, 0], centres[:, 1], settings.cell)
     area = settings.cell**2
     n = len(paths)
     if settings.objective == "ucb":
-        unique_code, cell_index = np.unique(cell_code, return_inverse=True)
-        unique_cells = np.column_stack([unique_code // span[1] + low[0], unique_code % span[1] + low[1]])
-        centres = (unique_cells + 0.5) * settings.cell
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
-        sigma = effective_sigma(swept, centres[:, 0], centres[:, 1], sigma, settings.cell)
+        if unseen_share is not None:
+            sigma = raised_sigma(sigma, unseen_share)
         per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
-        value = np.bincount(keys[:, 0], weights=per_cell * area, minlength=n)
+        value = np.bincount(path_index, weights=per_cell * area, minlength=n)
     elif settings.objective == "variance":
         value = np.array([_variance_reduction(posterior, path, swath, settings, swept)
                           for path in paths])
     else:
         raise ValueError(f"unknown objective {settings.objective!r}; expected one of {OBJECTIVES}")
-    swept_area = np.bincount(keys[:, 0], minlength=n) * area
+    swept_area = np.bincount(path_index, minlength=n) * area
     length = np.array([p.length for p in paths])
     if allowed is not None:
         x0, y0, x1, y1 = allowed.bounds
@@ -209,11 +212,8 @@ def path_values(
             np.bincount(who, minlength=n), 1)
     else:
         outside = np.zeros(n)
-    new_area = None
-    if swept is not None:
-        centres = (keys[:, 1:] + 0.5) * settings.cell
-        unswept = swept.unswept_fraction(centres[:, 0], centres[:, 1], settings.cell)
-        new_area = np.bincount(keys[:, 0], weights=unswept, minlength=n) * area
+    new_area = None if unseen_share is None else np.bincount(
+        path_index, weights=unseen_share[cell_index.ravel()], minlength=n) * area
     return PathValues(value, length, outside, swept_area.astype(float), new_area)
 
 

@@ -15,9 +15,9 @@ import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
 from bathyplan.errors import DataError
-from bathyplan.experiments.report import read_plans
 from bathyplan.survey.evaluate import checkpoint_files, load_run_scenario
 from bathyplan.survey.mapping import scenario_map
+from bathyplan.survey.outputs import read_plans
 
 MAX_CELLS = 40_000
 """Cells per frame (the grid is strided down to about this many)."""

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from bathyplan.errors import DataError
-from bathyplan.experiments.report import read_plans
 from bathyplan.survey.evaluate import load_run_scenario
+from bathyplan.survey.outputs import read_plans
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 FORMATS = ("geojson", "qgc-plan", "csv")

@@ -205,7 +205,9 @@ class SurveyLoop:
         self.plans: list[dict[str, Any]] = []
         self.paths: list[DubinsPath] = []
         self.pings = 0
-        self._flown: dict[str, Any] = {"index": 0, "distance": 0.0, "coverage": 0.0}
+        # Plans closed so far, and the distance and coverage when the last one was closed.
+        self._closed = 0
+        self._closed_at = (0.0, 0.0)
 
     @property
     def distance(self) -> float:
@@ -271,7 +273,7 @@ class SurveyLoop:
                 end_reason = "budget reached"
                 break
         self._close_plan()
-        while self._flown["index"] < len(self.plans):  # planned, never flown (budget ran out)
+        while self._closed < len(self.plans):  # planned, never flown (budget ran out)
             self._close_plan()
         return end_reason
 
@@ -337,21 +339,20 @@ class SurveyLoop:
 
     def _close_plan(self) -> None:
         """The oldest plan not yet closed has been flown: what it achieved, to the observers."""
-        flown = self._flown
-        k = flown["index"]
-        if k >= len(self.plans):
+        if self._closed >= len(self.plans):
             return
         fraction = self._coverage.fraction
-        length = self.distance - flown["distance"]
-        record = self.plans[k]
+        distance, coverage = self._closed_at
+        length = self.distance - distance
+        record = self.plans[self._closed]
         record["flown_m"] = round(length, 3)
         record["swept_m2_per_m"] = round(
-            (fraction - flown["coverage"]) * self.scenario.area.size_m2 / length, 4) \
-            if length > 0 else 0.0
+            (fraction - coverage) * self.scenario.area.size_m2 / length, 4) if length > 0 else 0.0
         for observer in self.observers:
             if hasattr(observer, "plan_flown"):
                 observer.plan_flown(record)
-        flown.update(index=k + 1, distance=self.distance, coverage=fraction)
+        self._closed += 1
+        self._closed_at = (self.distance, fraction)
 
 
 def run_survey(

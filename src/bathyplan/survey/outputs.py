@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from bathyplan.config import write_toml
+from bathyplan.errors import DataError
 from bathyplan.survey.loop import SurveyResult
 from bathyplan.world.scenarios import Scenario
 
@@ -151,6 +152,28 @@ def write_run(
     (out / "summary.json").write_text(
         json.dumps(finite_or_null(info), indent=2, allow_nan=False) + "\n")
     return info
+
+
+def read_plans(path: Path) -> list[dict]:
+    """A run's plan records (one JSON object per line).
+
+    Raises:
+        DataError: the file is missing or a line is not a JSON object.
+    """
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read the plans ({exc})") from None
+    plans = []
+    for number, line in enumerate(lines, 1):
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            record = None
+        if not isinstance(record, dict):
+            raise DataError(f"{path}, line {number}: not a plan record")
+        plans.append(record)
+    return plans
 
 
 def finite_or_null(value: Any) -> Any:
