@@ -34,10 +34,10 @@ import torch
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.map.svgp import MapConfig
-from bathyplan.planners.registry import make_planner
+from bathyplan.map.svgp import MapConfig, share_inside
+from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map, share_inside
+from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map
 from bathyplan.world.scenarios import load_scenario
 
 BASELINE_REF = "f28a40a"  # the map standardised by its first beams, inducing points unbounded

@@ -24,7 +24,7 @@ import numpy as np
 
 from bathyplan.config import RunConfig
 from bathyplan.planners.base import PlanningContext
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.world.navigation import DriftSimulator
 from bathyplan.world.scenarios import load_scenario
@@ -63,7 +63,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     nav_all = DriftSimulator(config.navigation, config.vehicle.speed, rng).propagate(
         poses, 1 / config.sonar.ping_rate)
-    sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth, rng)
+    sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth)
     chunk = 200
 
     rates = []
@@ -73,7 +73,7 @@ def main() -> None:
             part = type(nav_all)(nav_all.estimated[start:start + chunk],
                                  nav_all.true[start:start + chunk],
                                  nav_all.covariance[start:start + chunk])
-            beams += len(sonar.ping(part))
+            beams += len(sonar.ping(part, rng))
         rates.append(beams / (time.perf_counter() - t0))
     vectorised = statistics.median(rates)
 

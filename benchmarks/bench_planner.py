@@ -26,15 +26,16 @@ import time
 import numpy as np
 import torch
 
-from bathyplan.config import MetricsConfig, RunConfig
+from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.base import PlanningContext
-from bathyplan.planners.registry import make_planner
 from bathyplan.planners.value import swath_points
+from bathyplan.registry import make_planner
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, scenario_map
+from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.vehicle import DubinsPath, Pose
 

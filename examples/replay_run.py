@@ -24,10 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from bathyplan.errors import BathyplanError
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_map, make_planner
 from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.live import LiveSession, fixed_clock_deadline
-from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.outputs import read_plans
 
 
@@ -36,7 +35,7 @@ def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
     scenario, config = load_run_scenario(run_dir)
     planner_name = tomllib.loads((run_dir / "config.toml").read_text())["planner"]["name"]
     planner = make_planner(planner_name, scenario, config)
-    online_map = scenario_map(scenario, config.map, seed=config.survey.seed) \
+    online_map = make_map(scenario, config, seed=config.survey.seed) \
         if (run_dir / "metrics.csv").exists() else None
     session = LiveSession(scenario.area, planner, online_map)
 

@@ -8,9 +8,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from bathyplan.config import NavigationConfig, RunConfig, SonarConfig, SurveyConfig
+from bathyplan.config import RunConfig
+from bathyplan.survey.settings import SurveyConfig
 from bathyplan.world import datacache
 from bathyplan.world.loaders import load_bag
+from bathyplan.world.navigation import NavigationConfig
+from bathyplan.world.sonar import SonarConfig
 
 
 def pytest_configure(config):

@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 from bathyplan.cli.main import main
-from bathyplan.config import RunConfig, SonarConfig
+from bathyplan.config import RunConfig
 from bathyplan.planners.adaptive import _slope_limited_envelope
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.bathymetry import Bathymetry, GeoReference
 from bathyplan.world.scenarios import Scenario
+from bathyplan.world.sonar import SonarConfig
 from bathyplan.world.vehicle import Pose
 
 SONAR = ["--beams", "32", "--ping-rate", "4", "--no-map", "--no-progress", "--no-figure"]

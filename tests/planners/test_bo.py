@@ -7,7 +7,7 @@ import pytest
 from linear_operator.utils.errors import NotPSDError
 
 import bathyplan.planners.bo as bo
-from bathyplan.config import RunConfig, SonarConfig, SurveyConfig
+from bathyplan.config import RunConfig
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import PlanningContext
@@ -15,8 +15,9 @@ from bathyplan.planners.failsafe import PlanningFailure
 from bathyplan.planners.settings import BOConfig
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
+from bathyplan.survey.settings import SurveyConfig
 from bathyplan.world.scenarios import load_scenario
-from bathyplan.world.sonar import Beams, BeamStore
+from bathyplan.world.sonar import Beams, BeamStore, FanSwath, SonarConfig
 from bathyplan.world.vehicle import DubinsPath
 
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,
@@ -162,7 +163,7 @@ def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective):
     _, sigma = posterior.predict_relative(np.array([x0 + 30, x1 - 30]), np.array([y0 + 100] * 2))
     assert sigma[0] < 0.3 < 0.9 < sigma[1]  # the set-up: surveyed west, unseen east
     config = dataclasses.replace(FAST_BO, objective=objective)
-    planner = planner_type(scenario.area, bo.SwathModel(-1.0, 1.0), 10.0, config, seed=0)
+    planner = planner_type(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0, config, seed=0)
     start = bo.Pose(mid - 40.0, y0 + 100.0, math.pi / 2)  # in the surveyed half, heading north
     context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,
                               remaining_budget=math.inf, map=posterior, beams=beams)

@@ -3,19 +3,20 @@ import math
 import numpy as np
 import pytest
 
-from bathyplan.config import VehicleConfig
 from bathyplan.planners.lawnmower import LawnmowerPlanner, lawnmower_lines, line_spacing
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.sonar import FanSwath
+from bathyplan.world.vehicle import VehicleConfig
 
 
 def test_spacing_uses_the_shallowest_depth_and_the_overlap():
     scenario = load_scenario("synthetic")
     shallowest = float(np.nanmax(scenario.bathymetry.elevation[
         scenario.area.cell_mask(scenario.bathymetry)]))
-    spacing = line_spacing(scenario.bathymetry, scenario.area, 1.0, 2.0, 0.1)
+    spacing = line_spacing(scenario.bathymetry, scenario.area, FanSwath(-1.0, 1.0), 0.1)
     assert spacing == pytest.approx(0.9 * 2.0 * (-1.0 - shallowest))
 
 
@@ -46,7 +47,7 @@ def test_lawnmower_covers_the_area(name, fast_config, sh2007_path):
 def test_polygon_area_lines_are_clipped_to_the_polygon():
     scenario = load_scenario("synthetic")
     triangle = SurveyArea(((30.0, 30.0), (200.0, 30.0), (30.0, 200.0)))
-    planner = LawnmowerPlanner(scenario.bathymetry, triangle, VehicleConfig(), 2.0)
+    planner = LawnmowerPlanner(scenario.bathymetry, triangle, VehicleConfig(), FanSwath(-1.0, 1.0))
     for entry, exit_ in planner.lines:
         for pose in (entry, exit_):
             assert triangle.polygon.buffer(1e-6).covers(

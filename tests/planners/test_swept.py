@@ -8,6 +8,7 @@ from bathyplan.planners.value import SwathModel, ValueSettings, covered_points, 
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.sonar import FanSwath
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 
@@ -47,7 +48,7 @@ def test_a_gap_the_map_interpolates_across_is_worth_what_unseen_seabed_is():
     swept.add(x, y)
     mid = 0.5 * (x0 + x1)
     path = DubinsPath([Pose(mid, y0 + 40.0, math.pi / 2), Pose(mid, y0 + 140.0, math.pi / 2)], 10.0)
-    swath = SwathModel(-1.0, 0.5)  # half-width 8 m or less: inside the gap
+    swath = SwathModel(FanSwath(-1.0, 0.5))  # half-width 8 m or less: inside the gap
     _, sigma = posterior.predict_relative(np.array([mid]), np.array([y0 + 90.0]))
     assert sigma[0] < 0.8  # the map interpolates across the gap
     settings = ValueSettings(beta=100.0)

@@ -6,6 +6,7 @@ from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.value import SwathModel, ValueSettings, path_values
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.sonar import FanSwath
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 
@@ -25,7 +26,7 @@ def test_sweeping_the_same_seabed_twice_adds_length_but_no_value():
     once = DubinsPath([south, north, south], 10.0)  # one full circle
     twice = DubinsPath([south, north, south, north, south], 10.0)  # the same circle twice
     for objective in ("ucb", "variance"):
-        values = path_values(posterior, [once, twice], SwathModel(-1.0, 1.0),
+        values = path_values(posterior, [once, twice], SwathModel(FanSwath(-1.0, 1.0)),
                              ValueSettings(objective=objective))
         assert values.length[1] > 1.99 * values.length[0]
         assert values.swept[1] <= 1.1 * values.swept[0]  # only cells on the swath edges differ
@@ -37,6 +38,6 @@ def test_ucb_on_unseen_seabed_is_sqrt_beta_per_square_metre():
     scenario, posterior = _prior_posterior()
     x0, y0, _x1, _y1 = scenario.area.bounds
     path = DubinsPath([Pose(x0 + 100.0, y0 + 60.0, 0.5), Pose(x0 + 160.0, y0 + 120.0, 0.9)], 10.0)
-    values = path_values(posterior, [path], SwathModel(-1.0, 1.0), ValueSettings(beta=100.0))
+    values = path_values(posterior, [path], SwathModel(FanSwath(-1.0, 1.0)), ValueSettings(beta=100.0))
     # Unseen seabed: anomaly 0 and relative sigma 1 (the prior), so the mean objective is 10.
     assert abs(values.mean_objective[0] - 10.0) < 0.2

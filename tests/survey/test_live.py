@@ -5,15 +5,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bathyplan.config import RunConfig, SonarConfig, SurveyConfig
+from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
-from bathyplan.planners.registry import make_planner
 from bathyplan.planners.settings import BOConfig
+from bathyplan.registry import make_planner
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
+from bathyplan.survey.settings import SurveyConfig
 from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.sonar import SonarConfig
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "replay_run.py"
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.world.scenarios import load_scenario
 

@@ -5,13 +5,13 @@ import pytest
 import rasterio
 
 from bathyplan.cli.main import main
-from bathyplan.config import MetricsConfig
 from bathyplan.map.svgp import MapConfig, OnlineMap
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_planner
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map
 from bathyplan.survey.outputs import write_map_products
+from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import load_scenario
 
 SMALL_MAP = MapConfig(num_inducing=64, minibatch=256, steps_per_second=1.0, learning_rate=0.03)

@@ -1,6 +1,6 @@
 import numpy as np
 
-from bathyplan.planners.registry import make_planner
+from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.outputs import navigation_error, summary
 from bathyplan.world.scenarios import load_scenario

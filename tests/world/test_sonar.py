@@ -6,7 +6,7 @@ from scipy.stats import chi2
 
 from bathyplan.world.bathymetry import Bathymetry
 from bathyplan.world.navigation import DriftSimulator, NavigationConfig, NavigationSample
-from bathyplan.world.sonar import BeamStore, Multibeam, SonarConfig
+from bathyplan.world.sonar import BeamStore, Multibeam, Sonar, SonarConfig, SwathGeometry
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 
@@ -21,16 +21,18 @@ def _exact_nav(poses: np.ndarray) -> NavigationSample:
     return NavigationSample(poses, poses.copy(), np.zeros((len(poses), 3, 3)))
 
 
+RNG = np.random.default_rng(0)
+
+
 def _sonar(bathy, noise=0.0, beams=64):
-    return Multibeam(SonarConfig(n_beams=beams, range_noise_std=noise), bathy, 1.0,
-                     np.random.default_rng(0))
+    return Multibeam(SonarConfig(n_beams=beams, range_noise_std=noise), bathy, 1.0)
 
 
 def test_flat_seabed_gives_the_analytic_footprint():
     bathy = _plane(0.0, 0.0, -16.0)
     sonar = _sonar(bathy)
     poses = np.array([[100.0, 100.0, math.pi / 2], [100.0, 100.04, math.pi / 2]])
-    beams = sonar.ping(_exact_nav(poses))
+    beams = sonar.ping(_exact_nav(poses), RNG)
     assert len(beams) == 128
     altitude = 15.0
     expected_x = 100.0 + altitude * np.tan(sonar.angles)  # heading north: starboard is east
@@ -38,7 +40,9 @@ def test_flat_seabed_gives_the_analytic_footprint():
     np.testing.assert_allclose(beams.y[:64], 100.0, atol=1e-4)
     np.testing.assert_allclose(beams.z, -16.0, atol=1e-4)
     swath = beams.x[:64].max() - beams.x[:64].min()
-    assert swath == pytest.approx(sonar.swath_width(-16.0), rel=1e-4) == pytest.approx(30.0)
+    assert swath == pytest.approx(2 * sonar.geometry.half_width(np.asarray(15.0)), rel=1e-4) \
+        == pytest.approx(30.0)
+    assert isinstance(sonar, Sonar) and isinstance(sonar.geometry, SwathGeometry)
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5])
@@ -47,7 +51,7 @@ def test_sloping_seabed_hits_lie_on_the_plane_and_the_ray(yaw):
     bathy = _plane(a, b, c)
     sonar = _sonar(bathy)
     poses = np.array([[100.0, 90.0, yaw]])
-    beams = sonar.ping(_exact_nav(poses))
+    beams = sonar.ping(_exact_nav(poses), RNG)
     assert len(beams) == 64
     np.testing.assert_allclose(beams.z, a * beams.x + b * beams.y + c, atol=1e-4)
     # Each hit lies in the beam's direction from the sonar.
@@ -61,7 +65,7 @@ def test_sloping_seabed_hits_lie_on_the_plane_and_the_ray(yaw):
 def test_beams_that_miss_the_grid_are_dropped_not_stored_as_nan():
     bathy = _plane(0.0, 0.0, -16.0, size=40.0)
     sonar = _sonar(bathy)
-    beams = sonar.ping(_exact_nav(np.array([[2.0, 20.0, math.pi / 2]])))  # west edge
+    beams = sonar.ping(_exact_nav(np.array([[2.0, 20.0, math.pi / 2]])), RNG)  # west edge
     assert 0 < len(beams) < 64
     assert np.isfinite(beams.x).all() and (beams.x >= 0).all()
 
@@ -70,7 +74,7 @@ def test_range_noise_enters_depth_and_omega():
     bathy = _plane(0.0, 0.0, -16.0)
     noisy = _sonar(bathy, noise=0.1)
     poses = np.tile([[100.0, 100.0, 0.0]], (500, 1))
-    beams = noisy.ping(_exact_nav(poses))
+    beams = noisy.ping(_exact_nav(poses), np.random.default_rng(0))
     # Outer beam at 45 degrees: the depth sees cos 45 of the range noise.
     assert np.std(beams.z[::64] + 16.0) == pytest.approx(0.1 * math.sqrt(0.5), rel=0.15)
     np.testing.assert_allclose(beams.omega[::64, 0], 0.0, atol=1e-12)  # heading east: no x part
@@ -88,7 +92,7 @@ def test_omega_is_consistent_with_the_georeferencing_error():
         rng = np.random.default_rng(seed)
         nav = DriftSimulator(config, 0.8, rng).propagate(poses, 0.5)
         last = NavigationSample(nav.estimated[-1:], nav.true[-1:], nav.covariance[-1:])
-        beams = Multibeam(SonarConfig(range_noise_std=0.0), bathy, 1.0, rng).ping(last)
+        beams = Multibeam(SonarConfig(range_noise_std=0.0), bathy, 1.0).ping(last, rng)
         error = np.stack([beams.x, beams.y], 1) - beams.true_xy
         for k in (0, 32, 63):
             om = np.array([[beams.omega[k, 0], beams.omega[k, 1]],
@@ -104,7 +108,7 @@ def test_beam_store_grows_geometrically_and_keeps_every_beam():
     capacities = set()
     expected = []
     for k in range(20):
-        beams = sonar.ping(_exact_nav(np.array([[50.0 + k, 100.0, 0.0]] * 3)))
+        beams = sonar.ping(_exact_nav(np.array([[50.0 + k, 100.0, 0.0]] * 3)), RNG)
         store.append(beams)
         expected.append(beams.x)
         capacities.add(store.capacity)

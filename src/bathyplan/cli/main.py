@@ -170,7 +170,7 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
 
 
 def cmd_survey(args: argparse.Namespace) -> int:
-    from bathyplan.planners.registry import make_planner
+    from bathyplan.registry import make_planner
     from bathyplan.survey.folders import check_output_folder, staged_folder
     from bathyplan.survey.runner import checked_config, run_to_folder
 

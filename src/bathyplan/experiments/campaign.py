@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.planners.registry import available_planners, needs_map
+from bathyplan.registry import available_planners, needs_map
 from bathyplan.world.scenarios import load_scenario
 
 INCOMPLETE = ".incomplete"

@@ -26,7 +26,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bathyplan.errors import DataError
-from bathyplan.survey.mapping import read_metrics, scenario_map
+from bathyplan.registry import make_map
+from bathyplan.survey.mapping import read_metrics
 from bathyplan.survey.outputs import read_plans
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
@@ -196,7 +197,7 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
     sigma_max = None
     for index, folder in enumerate(folders):
         row, sigma_row = 2 * index, 2 * index + 1
-        online = scenario_map(world, config.map)
+        online = make_map(world, config)
         checkpoints = sorted((float(p.stem[4:-1]), p) for p in (folder / "checkpoints").glob(
             "map_*m.pt"))
         track = np.loadtxt(folder / "trajectory_true.csv", delimiter=",", skiprows=1, ndmin=2)

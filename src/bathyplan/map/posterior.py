@@ -129,6 +129,14 @@ class SparsePosterior:
     def dtype(self) -> torch.dtype:
         return self.chol_kuu.dtype
 
+    def to(self, device: torch.device) -> SparsePosterior:
+        """The same posterior with its tensors on ``device``."""
+        if self.chol_kuu.device == device:
+            return self
+        return replace(self, inducing=self.inducing.to(device), chol_kuu=self.chol_kuu.to(device),
+                       mean_v=self.mean_v.to(device), chol_s=self.chol_s.to(device),
+                       _alpha=None, _a=None)
+
     @property
     def prior_std(self) -> float:
         """Prior standard deviation of unseen seabed, standardised units."""
@@ -214,7 +222,7 @@ class SparsePosterior:
         s_chol = self.chol_s.to(dt)
         s_inv = torch.cholesky_inverse(s_chol)
         precision = s_inv + b.mT @ b / noise
-        resid = torch.as_tensor(np.ravel(values), dtype=dt) - self.constant
+        resid = torch.as_tensor(np.ravel(values), dtype=dt, device=pts.device) - self.constant
         rhs = s_inv @ self.mean_v.to(dt) + b.mT @ resid / noise
         p_chol = robust_cholesky(precision)
         mean_v = torch.cholesky_solve(rhs[:, None], p_chol)[:, 0]

@@ -79,6 +79,8 @@ class MapConfig:
     """SVGP-UI map settings.
 
     Attributes:
+        model: the map model by its registry name (``svgp-ui``: :class:`OnlineMap`; a plug-in
+            may read the other fields as it sees fit).
         num_inducing: inducing points (paper: 250).
         minibatch: beams per training step, M (paper: 1024).
         learning_rate: Adam's step size (hyperparameters and inducing points).
@@ -114,6 +116,7 @@ class MapConfig:
         prediction_batch: points per batch when predicting.
     """
 
+    model: str = "svgp-ui"
     num_inducing: int = 250
     minibatch: int = 1024
     learning_rate: float = 0.02
@@ -265,7 +268,8 @@ class _SVGP(gpytorch.models.ApproximateGP):
 
 
 class OnlineMap:
-    """The SVGP-UI map of one survey, trained online from a growing set of beams.
+    """The SVGP-UI map of one survey, trained online from a growing set of beams (the built-in
+    :class:`~bathyplan.map.base.MapModel`).
 
     Args:
         area: the survey area (defines the input normalisation, the inducing points' box and
@@ -290,7 +294,7 @@ class OnlineMap:
         cfg = self.config
         self.device = torch.device(cfg.device)
         self.dtype = torch.float32 if cfg.dtype == "float32" else torch.float64
-        x0, y0, x1, y1 = area.bounds
+        x0, y0, x1, y1 = self.bounds = area.bounds
         self.origin = np.array([x0, y0], dtype=np.float64)
         self.scale = float(max(x1 - x0, y1 - y0))
         self.depth_range = depth_range
@@ -305,7 +309,7 @@ class OnlineMap:
         inducing = torch.as_tensor(layout * extent, dtype=self.dtype)
         self._inducing_box = _inducing_box(layout * extent, cell * extent, extent,
                                            cfg.inducing_travel, cfg.inducing_margin / self.scale,
-                                           self.dtype)
+                                           self.dtype, self.device)
         low, high = (b / self.scale for b in self.lengthscale_bounds_m)
         # GPyTorch initialises the variational mean from torch's global generator: seed a fork.
         with torch.random.fork_rng():
@@ -352,6 +356,11 @@ class OnlineMap:
     def num_data(self) -> int:
         """N_t: beams ingested so far."""
         return self._size
+
+    @property
+    def steps_per_second(self) -> float:
+        """Optimiser steps owed per simulated second of survey (``config.steps_per_second``)."""
+        return self.config.steps_per_second
 
     def add_beams(self, x: np.ndarray, y: np.ndarray, z: np.ndarray, omega: np.ndarray) -> int:
         """Ingest beams (local frame); returns how many were accepted.
@@ -516,7 +525,7 @@ class OnlineMap:
         points = self.model.variational_strategy.inducing_points
         low, high = self._inducing_box
         with torch.no_grad():
-            points.copy_(torch.maximum(torch.minimum(points, high.to(points)), low.to(points)))
+            points.copy_(torch.maximum(torch.minimum(points, high), low))
 
     # --- diagnostics (of the averaged parameters, which predictions use) -----------------
     def inducing_points(self) -> np.ndarray:
@@ -543,6 +552,14 @@ class OnlineMap:
         """The likelihood's noise standard deviation, m."""
         with self.averaged():
             return math.sqrt(float(self.likelihood.noise.detach()[0])) * self.output_scale
+
+    def diagnostics(self) -> dict[str, float]:
+        """The share of inducing points inside the area's bounding box and the learned
+        hyperparameters in metres (``inducing_inside``, ``lengthscale_m``, ``prior_sigma_m``,
+        ``noise_sigma_m``)."""
+        return {"inducing_inside": share_inside(self.inducing_points(), self.bounds),
+                "lengthscale_m": self.lengthscale_m, "prior_sigma_m": self.prior_std_m,
+                "noise_sigma_m": self.noise_std_m}
 
     def _state(self) -> dict:
         return copy.deepcopy({"model": self.model.state_dict(),
@@ -587,7 +604,8 @@ class OnlineMap:
                 q = dist()
                 mean_v = q.mean.detach()
                 chol_s = torch.linalg.cholesky(q.covariance_matrix.detach().double()
-                                               + 1e-10 * torch.eye(len(z), dtype=torch.float64))
+                                               + 1e-10 * torch.eye(len(z), dtype=torch.float64,
+                                                                   device=z.device))
             return SparsePosterior(
                 inducing=z, chol_kuu=chol,
                 mean_v=mean_v.to(dtype).clone(),
@@ -631,8 +649,16 @@ class OnlineMap:
                 np.sqrt(var) * self.output_scale)
 
     def snapshot(self) -> SparsePosterior | None:
-        """A frozen float64 posterior for planners, or ``None`` before the first beam."""
-        return self.posterior(torch.float64) if self.first_beams_mean is not None else None
+        """A frozen float64 posterior for planners, on the CPU, or ``None`` before the first
+        beam.
+
+        On the CPU whatever the map's device: planners evaluate a few hundred points at a time
+        and BoTorch's optimiser steps through SciPy on the CPU, so a GPU would only add
+        transfers (docs/design.md, "Map").
+        """
+        if self.first_beams_mean is None:
+            return None
+        return self.posterior(torch.float64).to(torch.device("cpu"))
 
     # --- persistence --------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -682,6 +708,19 @@ _CHOLESKY = "chol_variational_covar"
 _AVERAGE_EVERY = 5
 
 
+def share_inside(points: np.ndarray, bounds: tuple[float, float, float, float]) -> float:
+    """Share of (n, 2) local points inside a bounding box (x0, y0, x1, y1).
+
+    A tolerance of 1e-4 of the box absorbs the float32 rounding of points projected onto its
+    edge.
+    """
+    x0, y0, x1, y1 = bounds
+    tol = 1e-4 * max(x1 - x0, y1 - y0)
+    inside = ((points[:, 0] >= x0 - tol) & (points[:, 0] <= x1 + tol)
+              & (points[:, 1] >= y0 - tol) & (points[:, 1] <= y1 + tol))
+    return float(np.mean(inside))
+
+
 def _covariance(factor: torch.Tensor) -> torch.Tensor:
     lower = torch.tril(factor)
     return lower @ lower.mT
@@ -717,7 +756,8 @@ def _grid_layout(count: int, width: float, height: float) -> tuple[np.ndarray, n
 
 
 def _inducing_box(home: np.ndarray, cell: np.ndarray, extent: np.ndarray, travel: float,
-                  margin: float, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+                  margin: float, dtype: torch.dtype, device: torch.device
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-point (m, 2) lower and upper bounds of the learned inducing points (normalised
     units): ``travel`` cells around each point's home, inside the area's box grown by ``margin``.
     """
@@ -726,7 +766,8 @@ def _inducing_box(home: np.ndarray, cell: np.ndarray, extent: np.ndarray, travel
     # Cells on the box's edge may reach out by the margin.
     low = np.where(low <= 1e-9, -margin, low)
     high = np.where(high >= extent - 1e-9, extent + margin, high)
-    return torch.as_tensor(low, dtype=dtype), torch.as_tensor(high, dtype=dtype)
+    return (torch.as_tensor(low, dtype=dtype, device=device),
+            torch.as_tensor(high, dtype=dtype, device=device))
 
 
 def _grow(array: np.ndarray, capacity: int, size: int) -> np.ndarray:

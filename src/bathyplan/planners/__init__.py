@@ -1,7 +1,7 @@
 """Planners: given the vehicle's next starting pose and the map, return the next path.
 
 All planners implement :class:`~bathyplan.planners.base.Planner`;
-:func:`bathyplan.planners.registry.make_planner` builds one by name. A user's planner only needs
+:func:`bathyplan.registry.make_planner` builds one by name. A user's planner only needs
 to implement the interface.
 """
 

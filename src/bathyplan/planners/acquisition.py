@@ -21,7 +21,7 @@ from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
 from gpytorch.distributions import MultivariateNormal
 
-from bathyplan.planners.base import MapPosterior
+from bathyplan.map.base import MapPosterior
 from bathyplan.planners.failsafe import PlanningFailure
 
 

@@ -18,12 +18,12 @@ import math
 
 import numpy as np
 
-from bathyplan.config import LawnmowerConfig, VehicleConfig
 from bathyplan.planners.base import Plan, PlanningContext
-from bathyplan.planners.lawnmower import line_spacing
+from bathyplan.planners.lawnmower import LawnmowerConfig, line_spacing
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.bathymetry import Bathymetry
-from bathyplan.world.vehicle import DubinsPath, DubinsSpace, Pose
+from bathyplan.world.sonar import SwathGeometry
+from bathyplan.world.vehicle import DubinsPath, DubinsSpace, Pose, VehicleConfig
 
 BIN_M = 5.0
 """Along-track bins in which the measured swath edge is taken, m."""
@@ -40,8 +40,8 @@ class AdaptiveLinePlanner:
         bathymetry: the chart, used only for the first line (its shallowest depth, as the
             lawn-mower does).
         area: the survey area.
-        vehicle: speed, depth and turning radius.
-        swath_factor: swath width divided by altitude (2 tan(fan / 2)).
+        vehicle: speed and turning radius.
+        swath: the sonar's swath geometry.
         config: the overlap (the lawn-mower's setting).
     """
 
@@ -49,18 +49,16 @@ class AdaptiveLinePlanner:
     needs_map = False
 
     def __init__(self, bathymetry: Bathymetry, area: SurveyArea, vehicle: VehicleConfig,
-                 swath_factor: float, config: LawnmowerConfig | None = None) -> None:
+                 swath: SwathGeometry, config: LawnmowerConfig | None = None) -> None:
         self.config = config or LawnmowerConfig()
         self.area = area
-        self.depth = vehicle.depth
         self.turning_radius = vehicle.turning_radius
-        self.swath_factor = swath_factor
+        self.swath = swath
         self.along_y = area.long_axis == "y"
         x0, y0, x1, y1 = area.bounds
         self.lo, self.hi = (x0, x1) if self.along_y else (y0, y1)
         self.start, self.end = (y0, y1) if self.along_y else (x0, x1)
-        first_spacing = line_spacing(bathymetry, area, vehicle.depth, swath_factor,
-                                     self.config.overlap)
+        first_spacing = line_spacing(bathymetry, area, swath, self.config.overlap)
         self._first_offset = self.lo + 0.5 * first_spacing
         self._bins = np.arange(self.start, self.end + BIN_M, BIN_M)
         self._line = 0
@@ -124,8 +122,8 @@ class AdaptiveLinePlanner:
         edge, elevation = measured
         if np.all(edge >= self.hi):
             return None
-        altitude = np.clip(-self.depth - elevation, 1.0, None)
-        half_width = 0.5 * self.swath_factor * altitude
+        altitude = np.clip(self.swath.sonar_z - elevation, 1.0, None)
+        half_width = self.swath.half_width(altitude)
         centre = edge + half_width * (1.0 - 2.0 * self.config.overlap)
         return np.minimum(_slope_limited_envelope(centre, BIN_M, MAX_LATERAL_SLOPE), self.hi)
 

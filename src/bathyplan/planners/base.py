@@ -1,9 +1,7 @@
-"""The planner interface shared by the lawn-mower and the Bayesian-optimisation planners, and
-the one thing planners may rely on in a map: :class:`MapPosterior`.
+"""The planner interface shared by the lawn-mower and the Bayesian-optimisation planners.
 
 As BoTorch's acquisition functions rely on ``Model.posterior`` alone, planners rely on a frozen
-map posterior alone (:class:`~bathyplan.map.posterior.SparsePosterior` is the one the online map
-gives); another map model plugs in by giving the same.
+map posterior alone: :class:`~bathyplan.map.base.MapPosterior`, in the planning context.
 """
 
 from __future__ import annotations
@@ -12,58 +10,12 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-import numpy as np
-
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 if TYPE_CHECKING:
-    import torch
-
+    from bathyplan.map.base import MapPosterior
     from bathyplan.world.sonar import BeamStore
-
-
-@runtime_checkable
-class MapPosterior(Protocol):
-    """A frozen map posterior, in the units planners use.
-
-    "Relative" units: the anomaly from the prior mean and sigma, both divided by the prior sigma
-    of unseen seabed (so unseen seabed is 0 and 1). Inputs are the local frame in metres;
-    ``normalise`` maps them to the model's inputs, whose unit ``scale`` metres is also the
-    ``lengthscale``'s.
-    """
-
-    lengthscale: float
-    scale: float
-
-    def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and sigma of the elevation in metres, the shape of ``x``."""
-        ...
-
-    def predict_relative(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Anomaly and sigma in relative units, the shape of ``x``."""
-        ...
-
-    def predict_standardised(self, x: np.ndarray, y: np.ndarray
-                             ) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and latent sigma in the model's standardised output units (what ``condition``
-        takes as values), the shape of ``x``."""
-        ...
-
-    def joint_relative(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Joint mean (..., n) and covariance (..., n, n) at (..., n, 2) normalised points, in
-        relative units (differentiable: the acquisition optimiser uses it)."""
-        ...
-
-    def normalise(self, x: np.ndarray, y: np.ndarray) -> torch.Tensor:
-        """Local points -> (n, 2) normalised inputs."""
-        ...
-
-    def condition(self, x: np.ndarray, y: np.ndarray, values: np.ndarray,
-                  noise: float | None = None) -> MapPosterior:
-        """This posterior after observing ``values`` (standardised) at local (x, y)."""
-        ...
 
 
 @dataclass(frozen=True)

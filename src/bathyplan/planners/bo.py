@@ -38,8 +38,9 @@ import numpy as np
 import torch
 from scipy.ndimage import uniform_filter
 
+from bathyplan.map.base import MapPosterior
 from bathyplan.planners.acquisition import optimise_ucb
-from bathyplan.planners.base import MapPosterior, Plan, PlanningContext
+from bathyplan.planners.base import Plan, PlanningContext
 from bathyplan.planners.failsafe import NUMERICAL_FAILURES, PlanningFailure, describe
 from bathyplan.planners.heading import optimise_heading
 from bathyplan.planners.settings import BOConfig

@@ -12,29 +12,44 @@ first line.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from bathyplan.config import LawnmowerConfig, VehicleConfig
 from bathyplan.errors import ConfigError
 from bathyplan.planners.base import Plan, PlanningContext
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.bathymetry import Bathymetry
-from bathyplan.world.vehicle import DubinsPath, DubinsSpace, Pose
+from bathyplan.world.sonar import SwathGeometry
+from bathyplan.world.vehicle import DubinsPath, DubinsSpace, Pose, VehicleConfig
+
+
+@dataclass(frozen=True)
+class LawnmowerConfig:
+    """Lawn-mower pattern.
+
+    Attributes:
+        overlap: minimum overlap between neighbouring swaths at the area's shallowest depth.
+    """
+
+    overlap: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.overlap, int | float) and 0.0 <= self.overlap < 1.0):
+            raise ConfigError(f"LawnmowerConfig.overlap must be in [0, 1), got {self.overlap!r}")
 
 
 def line_spacing(
-    bathymetry: Bathymetry, area: SurveyArea, vehicle_depth: float, swath_factor: float,
-    overlap: float,
+    bathymetry: Bathymetry, area: SurveyArea, swath: SwathGeometry, overlap: float,
 ) -> float:
     """Spacing in m between lawn-mower lines for ``overlap`` at the area's shallowest point."""
     shallowest = float(np.nanmax(bathymetry.elevation[area.cell_mask(bathymetry)]))
-    altitude = -vehicle_depth - shallowest
+    altitude = swath.sonar_z - shallowest
     if altitude <= 0:
         raise ConfigError(f"the seabed at {shallowest:.1f} m reaches the vehicle's depth")
-    return (1.0 - overlap) * swath_factor * altitude
+    return (1.0 - overlap) * (2.0 * float(swath.half_width(np.asarray(altitude))))
 
 
 def lawnmower_lines(area: SurveyArea, spacing: float) -> list[tuple[Pose, Pose]]:
@@ -81,8 +96,8 @@ class LawnmowerPlanner:
         bathymetry: used only for the area's shallowest depth (as a survey planner would use a
             prior chart).
         area: the survey area.
-        vehicle: speed, depth and turning radius.
-        swath_factor: swath width divided by altitude (2 tan(fan / 2)).
+        vehicle: speed and turning radius.
+        swath: the sonar's swath geometry.
         config: the overlap.
     """
 
@@ -94,12 +109,11 @@ class LawnmowerPlanner:
         bathymetry: Bathymetry,
         area: SurveyArea,
         vehicle: VehicleConfig,
-        swath_factor: float,
+        swath: SwathGeometry,
         config: LawnmowerConfig | None = None,
     ) -> None:
         self.config = config or LawnmowerConfig()
-        self.spacing = line_spacing(bathymetry, area, vehicle.depth, swath_factor,
-                                    self.config.overlap)
+        self.spacing = line_spacing(bathymetry, area, swath, self.config.overlap)
         self.lines = lawnmower_lines(area, self.spacing)
         centres = [(p.x if area.long_axis == "y" else p.y) for p, _ in self.lines]
         self.line_offset_step = float(np.diff(centres).mean()) if len(centres) > 1 else 0.0

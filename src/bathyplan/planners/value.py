@@ -1,11 +1,12 @@
 """Path value V(psi), the paper's Eq. 6: the swath-area integral of an objective along a path.
 
-The swath is what the MBES would see: at poses every ``step`` metres along the path, ``across``
-points spread evenly over the swath's width (half-width ``altitude x tan(fan / 2)``, the altitude
-from the map's depth at nadir). Those points are binned on a grid of ``cell`` metres, and each
-path's value is the sum over the *distinct* cells it sweeps of the objective times the cell's
-area: sweeping the same seabed twice (a loop, a U-turn over its own swath) adds length, never
-value, so V/length penalises wasted loops. The estimate is deterministic (no random offsets), so
+The swath is what the sonar would see: at poses every ``step`` metres along the path,
+``across`` points spread evenly over the swath's width (the sonar's
+:class:`~bathyplan.world.sonar.SwathGeometry` at the altitude from the map's depth at nadir).
+Those points are binned on a grid of ``cell`` metres, and each path's value is the sum over the
+*distinct* cells it sweeps of the objective times the cell's area: sweeping the same seabed
+twice (a loop, a U-turn over its own swath) adds length, never value, so V/length penalises
+wasted loops. The estimate is deterministic (no random offsets), so
 two headings or two candidates are compared on the same footing.
 
 Objectives (``[bo] objective``), both in the map's relative units (unseen seabed: sigma = 1; see
@@ -33,10 +34,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bathyplan.planners.base import MapPosterior
+from bathyplan.map.base import MapPosterior
 from bathyplan.planners.swept import SweptCells, effective_sigma, raised_sigma
 from bathyplan.world.area import SurveyArea
-from bathyplan.world.sonar import starboard
+from bathyplan.world.sonar import SwathGeometry, starboard
 from bathyplan.world.vehicle import DubinsPath
 
 OBJECTIVES = ("ucb", "variance")
@@ -44,22 +45,21 @@ OBJECTIVES = ("ucb", "variance")
 
 @dataclass(frozen=True)
 class SwathModel:
-    """How the sonar's footprint follows from the vehicle and the map.
+    """The sonar's footprint on the map: its swath geometry at the map's depth.
 
     Attributes:
-        sonar_z: sonar elevation (negative below the surface), m.
-        half_swath_factor: half-swath width divided by altitude, tan(fan / 2).
+        geometry: the sonar's swath width at an altitude.
         min_half_width: floor of the half-width, m (a map predicting a seabed above the vehicle).
     """
 
-    sonar_z: float
-    half_swath_factor: float
+    geometry: SwathGeometry
     min_half_width: float = 1.0
 
     def half_width(self, posterior: MapPosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Half-swath width (m) at local points, from the map's depth there."""
         nadir, _ = posterior.predict(x, y)
-        half = np.maximum((self.sonar_z - nadir) * self.half_swath_factor, self.min_half_width)
+        half = np.maximum(self.geometry.half_width(self.geometry.sonar_z - nadir),
+                          self.min_half_width)
         return np.where(np.isfinite(half), half, self.min_half_width)
 
 

@@ -15,8 +15,8 @@ import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
 from bathyplan.errors import DataError
+from bathyplan.registry import make_map
 from bathyplan.survey.evaluate import checkpoint_files, load_run_scenario
-from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.outputs import read_plans
 
 MAX_CELLS = 40_000
@@ -33,7 +33,7 @@ def animate_run(run: Path, out: Path | None = None, fps: float = 4.0) -> tuple[P
         raise DataError(f"{run} is not a finished run folder (no summary.json)")
     scenario, config = load_run_scenario(run)
     checkpoints = checkpoint_files(run)
-    online_map = scenario_map(scenario, config.map)
+    online_map = make_map(scenario, config)
     trajectory = np.loadtxt(run / "trajectory_true.csv", delimiter=",", skiprows=1, ndmin=2)
     plans = read_plans(run / "plans.jsonl")
     bathy, area = scenario.bathymetry, scenario.area

@@ -10,13 +10,8 @@ import numpy as np
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError, DataError
-from bathyplan.survey.mapping import (
-    METRIC_FIELDS,
-    GroundTruthEvaluator,
-    read_metrics,
-    scenario_map,
-    write_metrics,
-)
+from bathyplan.registry import make_map
+from bathyplan.survey.mapping import METRIC_FIELDS, GroundTruthEvaluator, read_metrics, write_metrics
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -74,7 +69,7 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
     checkpoints = checkpoint_files(run_dir)
     original = read_metrics(run_dir / "metrics.csv")
     evaluator = GroundTruthEvaluator(scenario, stride)
-    online_map = scenario_map(scenario, config.map)
+    online_map = make_map(scenario, config)
     rows = []
     for distance, path in checkpoints[::every]:
         online_map.load(path)

@@ -29,7 +29,7 @@ from bathyplan.world.sonar import BeamStore
 from bathyplan.world.vehicle import DubinsPath, Pose
 
 if TYPE_CHECKING:
-    from bathyplan.map.svgp import OnlineMap
+    from bathyplan.map.base import MapModel
 
 
 def fixed_clock_deadline(time_available: float, fixed_plan_time: float) -> float:
@@ -71,7 +71,7 @@ class LiveSession:
     """
 
     def __init__(self, area: SurveyArea, planner: Planner,
-                 online_map: OnlineMap | None = None) -> None:
+                 online_map: MapModel | None = None) -> None:
         if getattr(planner, "needs_map", False) and online_map is None:
             raise ConfigError(f"planner {planner.name!r} plans on a map; give the session one")
         self.area = area
@@ -108,7 +108,7 @@ class LiveSession:
         ``steps_per_second`` (fractions carry over to the next call)."""
         if self.map is None:
             return 0
-        self._owed_steps += self.map.config.steps_per_second * duration_s
+        self._owed_steps += self.map.steps_per_second * duration_s
         steps = int(self._owed_steps)
         self._owed_steps -= steps
         return self.train(steps)

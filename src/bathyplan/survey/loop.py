@@ -31,11 +31,12 @@ from tqdm import tqdm
 
 from bathyplan.config import RunConfig
 from bathyplan.planners.base import Planner
+from bathyplan.registry import make_sonar
 from bathyplan.survey.coverage import CoverageTracker
 from bathyplan.survey.live import LiveSession, fixed_clock_deadline
 from bathyplan.world.navigation import DriftSimulator
 from bathyplan.world.scenarios import Scenario
-from bathyplan.world.sonar import Beams, BeamStore, Multibeam
+from bathyplan.world.sonar import Beams, BeamStore, Sonar
 from bathyplan.world.vehicle import DubinsPath
 
 TRAJECTORY_FIELDS = (
@@ -180,10 +181,12 @@ class SurveyLoop:
         observers: see above.
         stop_every: chunks end at every multiple of this distance (m), so that observers see
             the survey exactly at those distances (metric checkpoints).
+        sonar: what the vehicle pings with (default: ``[sonar] model`` from the registry).
     """
 
     def __init__(self, scenario: Scenario, session: LiveSession, config: RunConfig,
-                 observers: list[Any] | None = None, stop_every: float | None = None) -> None:
+                 observers: list[Any] | None = None, stop_every: float | None = None,
+                 sonar: Sonar | None = None) -> None:
         self.scenario = scenario
         self.session = session
         self.config = config
@@ -199,7 +202,7 @@ class SurveyLoop:
         self._chunk_pings = max(1, round(cfg.chunk_duration * config.sonar.ping_rate))
         self._trajectory_stride = max(1, round(config.sonar.ping_rate / cfg.trajectory_rate))
         self._drift = DriftSimulator(config.navigation, config.vehicle.speed, self._rng)
-        self._sonar = Multibeam(config.sonar, scenario.bathymetry, config.vehicle.depth, self._rng)
+        self._sonar = sonar if sonar is not None else make_sonar(scenario, config)
         self._coverage = CoverageTracker(scenario.bathymetry, scenario.area, self.ds)
         self._log = _TrajectoryLog()
         self.plans: list[dict[str, Any]] = []
@@ -281,7 +284,7 @@ class SurveyLoop:
         """Fly n pings along ``path`` from arc length ``s_on_path``."""
         dt, ds = self.dt, self.ds
         navigation = self._drift.propagate(path.sample(s_on_path + ds * np.arange(n)), dt)
-        beams = self._sonar.ping(navigation)
+        beams = self._sonar.ping(navigation, self._rng)
         self.session.add_beams(beams.x, beams.y, beams.z, beams.omega)
         self._coverage.add(beams.true_xy, beams.pings)
         stored = len(self.session.beams)

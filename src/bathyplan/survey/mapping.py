@@ -23,24 +23,32 @@ Diagnostics of the map's uncertainty, at every checkpoint (docs/design.md, "Map"
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from bathyplan.config import MetricsConfig
 from bathyplan.errors import DataError
+from bathyplan.map.base import MapModel
 from bathyplan.map.svgp import DepthPrior, MapConfig, OnlineMap
-from bathyplan.survey.loop import ChunkEvent
+from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import Scenario
+
+if TYPE_CHECKING:
+    from bathyplan.survey.loop import ChunkEvent
 
 NEAR_M = 2.0
 FAR_M = 30.0
 
+DIAGNOSTIC_FIELDS = ("inducing_inside", "lengthscale_m", "prior_sigma_m", "noise_sigma_m")
+"""What :meth:`~bathyplan.map.base.MapModel.diagnostics` may give (NaN where it does not)."""
+
 METRIC_FIELDS = ("distance_m", "time_s", "beams", "rmse_m", "coverage", "mean_sigma_m",
                  "train_steps", "within_2sigma", "sigma_near_m", "sigma_far_m",
-                 "inducing_inside", "lengthscale_m", "prior_sigma_m", "noise_sigma_m")
+                 *DIAGNOSTIC_FIELDS)
 _FORMATS = {"distance_m": "%.3f", "time_s": "%.3f", "beams": "%d", "train_steps": "%d"}
 
 
@@ -92,19 +100,6 @@ class BeamDistance:
         return distance[row, col]
 
 
-def share_inside(points: np.ndarray, bounds: tuple[float, float, float, float]) -> float:
-    """Share of (n, 2) local points inside a bounding box (x0, y0, x1, y1).
-
-    A tolerance of 1e-4 of the box absorbs the float32 rounding of points projected onto its
-    edge.
-    """
-    x0, y0, x1, y1 = bounds
-    tol = 1e-4 * max(x1 - x0, y1 - y0)
-    inside = ((points[:, 0] >= x0 - tol) & (points[:, 0] <= x1 + tol)
-              & (points[:, 1] >= y0 - tol) & (points[:, 1] <= y1 + tol))
-    return float(np.mean(inside))
-
-
 class GroundTruthEvaluator:
     """Scores a map's posterior against the ground-truth cells inside the area.
 
@@ -122,13 +117,12 @@ class GroundTruthEvaluator:
         xs, ys = bathy.cell_centres()
         self.x, self.y = xs[cols], ys[rows]
         self.truth = bathy.elevation[rows, cols].astype(np.float64)
-        self.bounds = scenario.area.bounds
 
     def reference_rmse(self, constant: float) -> float:
         """RMSE of the constant map at ``constant`` m (the paper's prior map)."""
         return float(np.sqrt(np.mean((constant - self.truth) ** 2)))
 
-    def __call__(self, online_map: OnlineMap, distance_to_beams: np.ndarray | None = None
+    def __call__(self, online_map: MapModel, distance_to_beams: np.ndarray | None = None
                  ) -> dict[str, float]:
         """RMSE and the uncertainty diagnostics (see the module docstring).
 
@@ -136,22 +130,20 @@ class GroundTruthEvaluator:
             distance_to_beams: per evaluation cell, the distance to the nearest beam (m); without
                 it the near/far sigmas are NaN.
         """
-        posterior = online_map.posterior()
-        mean, std = posterior.predict(self.x, self.y)
-        total_std = np.sqrt(std**2 + posterior.noise * posterior.output_scale**2)
+        mean, std = online_map.predict(self.x, self.y)
+        diagnostics = {name: float(online_map.diagnostics().get(name, np.nan))
+                       for name in DIAGNOSTIC_FIELDS}
+        noise = diagnostics["noise_sigma_m"]
+        total_std = np.sqrt(std**2 + noise**2) if math.isfinite(noise) else std
         error = mean - self.truth
         near = far = np.nan
         if distance_to_beams is not None:
             close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
             near = float(np.median(std[close])) if close.any() else np.nan
             far = float(np.median(std[distant])) if distant.any() else np.nan
-        inside = share_inside(online_map.inducing_points(), self.bounds)
         return {"rmse_m": float(np.sqrt(np.mean(error**2))), "mean_sigma_m": float(np.mean(std)),
                 "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
-                "sigma_near_m": near, "sigma_far_m": far,
-                "inducing_inside": inside,
-                "lengthscale_m": online_map.lengthscale_m,
-                "prior_sigma_m": online_map.prior_std_m, "noise_sigma_m": online_map.noise_std_m}
+                "sigma_near_m": near, "sigma_far_m": far, **diagnostics}
 
 
 @dataclass
@@ -189,7 +181,7 @@ class SurveyMapper:
     def __init__(
         self,
         scenario: Scenario,
-        online_map: OnlineMap,
+        online_map: MapModel,
         metrics: MetricsConfig,
         checkpoint_dir: Path | None = None,
     ) -> None:

@@ -11,11 +11,11 @@ from typing import Any
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.planners.lawnmower import LawnmowerPlanner
-from bathyplan.planners.registry import make_planner, needs_map
+from bathyplan.registry import make_map, make_planner, needs_map, swath_geometry
 from bathyplan.survey.checks import check_geometry, check_size
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import ChunkEvent, run_survey
-from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map, write_metrics
+from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
 from bathyplan.survey.outputs import crs_name, write_map_products, write_run
 from bathyplan.world.scenarios import Scenario
 
@@ -42,7 +42,7 @@ def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfi
 def default_budget(scenario: Scenario, config: RunConfig) -> float:
     """The lawn-mower's total length on this scenario: the comparison budget (docs/design.md, "Budget")."""
     lawnmower = LawnmowerPlanner(scenario.bathymetry, scenario.area, config.vehicle,
-                                 config.sonar.swath_factor, config.lawnmower)
+                                 swath_geometry(scenario, config), config.lawnmower)
     return round(lawnmower.pattern_length(scenario.start), 1)
 
 
@@ -79,8 +79,9 @@ def run_to_folder(
     :mod:`bathyplan.survey.folders`); returns the summary.
 
     Map-based planners without a budget get the lawn-mower's length as their budget.
-    With ``with_map`` the SVGP-UI map trains online; the folder then also holds ``metrics.csv``,
-    ``map.tif`` / ``map.npz``, ``map_final.pt``, ``checkpoints/`` and the map figures.
+    With ``with_map`` the map (``[map] model``, SVGP-UI by default) trains online; the folder then
+    also holds ``metrics.csv``, ``map.tif`` / ``map.npz``, ``map_final.pt``, ``checkpoints/`` and
+    the map figures.
     """
     config = checked_config(scenario, planner_name, config, with_map)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,7 +91,7 @@ def run_to_folder(
     observers: list[Callable[[ChunkEvent], None]] = []
     online_map = None
     if with_map:
-        online_map = scenario_map(scenario, config.map, seed=config.survey.seed)
+        online_map = make_map(scenario, config, seed=config.survey.seed)
         mapper = SurveyMapper(scenario, online_map, config.metrics, out / "checkpoints")
         observers.append(mapper)
     expected = config.survey.budget

@@ -16,13 +16,18 @@ noise: with ``s = r sin(alpha)`` the across-track offset, ``t`` the heading's un
     Omega = J P J^T + s_r^2 sin^2(alpha) m m^T,   J = [I_2 | s t],
 
 where P is the 3x3 covariance of the (x, y, heading) error.
+
+What the rest of the package relies on in a sonar is :class:`Sonar` (pinging) and
+:class:`SwathGeometry` (how wide a swath is at an altitude); the lawn-mower's line spacing, the
+planners' fantasised swaths and the coverage belief all read the geometry, never a fan angle.
+Another sonar plugs in through :mod:`bathyplan.registry`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -43,12 +48,15 @@ class SonarConfig:
         fan_angle_deg: full across-track opening angle in degrees.
         ping_rate: pings per second.
         range_noise_std: 1-sigma range noise in m, added to the true slant range.
+        model: the sonar model by its registry name (``multibeam``: :class:`Multibeam`; a plug-in
+            may read the other fields as it sees fit).
     """
 
     n_beams: int = 64
     fan_angle_deg: float = 90.0
     ping_rate: float = 20.0
     range_noise_std: float = 0.05
+    model: str = "multibeam"
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_beams, int) or self.n_beams < 1:
@@ -58,10 +66,40 @@ class SonarConfig:
         if self.fan_angle_deg >= 180.0:
             raise ConfigError("SonarConfig.fan_angle_deg must be below 180 degrees")
 
+    def swath(self, vehicle_depth: float) -> FanSwath:
+        """The fan's swath geometry with the sonar ``vehicle_depth`` m below the surface."""
+        return FanSwath(-float(vehicle_depth), math.tan(math.radians(self.fan_angle_deg) / 2.0))
+
+
+@runtime_checkable
+class SwathGeometry(Protocol):
+    """How much seabed a sonar sees across track."""
+
     @property
-    def swath_factor(self) -> float:
-        """Swath width divided by altitude: 2 tan(fan / 2)."""
-        return 2.0 * math.tan(math.radians(self.fan_angle_deg) / 2.0)
+    def sonar_z(self) -> float:
+        """Elevation of the sonar, m (negative below the surface)."""
+        ...
+
+    def half_width(self, altitude: np.ndarray) -> np.ndarray:
+        """Across-track half-width of the swath, m, over a flat seabed ``altitude`` m below the
+        sonar (0 where the altitude is not positive; NaN stays NaN). Any shape."""
+        ...
+
+
+@dataclass(frozen=True)
+class FanSwath:
+    """The swath of a symmetric across-track fan: half-width = altitude x tan(fan / 2).
+
+    Attributes:
+        sonar_z: elevation of the sonar, m.
+        half_swath_factor: half-width divided by altitude, tan(fan / 2).
+    """
+
+    sonar_z: float
+    half_swath_factor: float
+
+    def half_width(self, altitude: np.ndarray) -> np.ndarray:
+        return np.maximum(altitude, 0.0) * self.half_swath_factor
 
 
 
@@ -158,36 +196,45 @@ def cast_rays(
     return np.where(valid, r, np.nan)
 
 
+@runtime_checkable
+class Sonar(Protocol):
+    """A sonar the survey loop can fly: what it sees from each pose, and its swath geometry."""
+
+    @property
+    def geometry(self) -> SwathGeometry:
+        """The swath's width at an altitude (what planners and the lawn-mower use)."""
+        ...
+
+    def ping(self, navigation: NavigationSample, rng: np.random.Generator) -> Beams:
+        """One ping per pose of ``navigation`` (true poses for the rays, estimated ones for the
+        georeferencing); its noise drawn from ``rng``, the run's generator.
+
+        Returns:
+            The valid beams, in ping order and port to starboard within a ping (the coverage
+            tracker joins neighbouring beams of a ping into the swath).
+        """
+        ...
+
+
 class Multibeam:
-    """A multibeam echosounder mounted on the vehicle.
+    """A multibeam echosounder mounted on the vehicle (the :class:`Sonar` of the paper).
 
     Args:
         config: beams, fan and ping rate, range noise.
         bathymetry: the ground truth the rays hit.
         vehicle_depth: depth of the sonar below the surface, m.
-        rng: the run's random generator (range noise).
     """
 
-    def __init__(
-        self,
-        config: SonarConfig,
-        bathymetry: Bathymetry,
-        vehicle_depth: float,
-        rng: np.random.Generator,
-    ) -> None:
+    def __init__(self, config: SonarConfig, bathymetry: Bathymetry, vehicle_depth: float) -> None:
         self.config = config
         self.bathymetry = bathymetry
-        self.sonar_z = -float(vehicle_depth)
-        self._rng = rng
+        self.geometry = config.swath(vehicle_depth)
+        self.sonar_z = self.geometry.sonar_z
         half = math.radians(config.fan_angle_deg) / 2.0
         self.angles = (np.linspace(-half, half, config.n_beams) if config.n_beams > 1
                        else np.zeros(1))
 
-    def swath_width(self, seabed_elevation: float) -> float:
-        """Across-track swath width in m over a flat seabed at ``seabed_elevation``."""
-        return max(self.sonar_z - seabed_elevation, 0.0) * self.config.swath_factor
-
-    def ping(self, navigation: NavigationSample) -> Beams:
+    def ping(self, navigation: NavigationSample, rng: np.random.Generator) -> Beams:
         """Fire one ping per pose of ``navigation`` and georeference the beams that hit.
 
         Returns:
@@ -203,7 +250,7 @@ class Multibeam:
         true_xy = true[ping_idx, :2] + (r_true * sin_a)[:, None] * starboard(true[ping_idx, 2])
 
         noise = self.config.range_noise_std
-        r_meas = r_true + (self._rng.normal(0.0, noise, r_true.shape) if noise > 0 else 0.0)
+        r_meas = r_true + (rng.normal(0.0, noise, r_true.shape) if noise > 0 else 0.0)
         est = navigation.estimated[ping_idx]
         side = starboard(est[:, 2])
         offset = r_meas * sin_a

@@ -14,6 +14,27 @@ from dataclasses import dataclass
 import numpy as np
 from ompl import base as ob
 
+from bathyplan.validation import require_non_negative, require_positive
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """AUV kinematics (the paper's Lolo).
+
+    Attributes:
+        speed: constant surge speed in m/s.
+        depth: constant depth below the surface in m.
+        turning_radius: minimum turning radius of the Dubins paths in m.
+    """
+
+    speed: float = 0.8
+    depth: float = 1.0
+    turning_radius: float = 10.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "speed", "turning_radius")
+        require_non_negative(self, "depth")
+
 
 @dataclass(frozen=True)
 class Pose:
