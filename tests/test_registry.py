@@ -10,6 +10,7 @@ import pytest
 
 from bathyplan import registry
 from bathyplan.cli.main import main
+from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.map.base import MapModel
 from bathyplan.survey.mapping import read_metrics
@@ -76,7 +77,7 @@ def test_a_plugin_planner_runs_in_a_campaign(plugins, tmp_path):
 
 def test_a_plugin_sonar_sets_the_pings_and_the_lawnmower_spacing(plugins, tmp_path):
     scenario = load_scenario("synthetic")
-    config = registry.RunConfig().replace("sonar", model="singlebeam")
+    config = RunConfig().replace("sonar", model="singlebeam")
     sonar = registry.make_sonar(scenario, config)
     assert isinstance(sonar, Sonar)
     out = tmp_path / "run"
@@ -96,7 +97,7 @@ def test_a_plugin_sonar_sets_the_pings_and_the_lawnmower_spacing(plugins, tmp_pa
 def test_a_plugin_map_model_is_trained_evaluated_and_saved_like_the_built_in_one(plugins,
                                                                                  tmp_path):
     scenario = load_scenario("synthetic")
-    config = registry.RunConfig().replace("map", model="cellmean")
+    config = RunConfig().replace("map", model="cellmean")
     assert isinstance(registry.make_map(scenario, config), MapModel)
     out = tmp_path / "run"
     assert main(["survey", "--scenario", "synthetic", "--budget", "400", "--no-progress",
@@ -139,4 +140,4 @@ def test_a_plugin_that_cannot_be_loaded_is_one_clear_error(monkeypatch):
 def test_a_plugin_may_not_replace_a_built_in(monkeypatch):
     _install(monkeypatch, {registry.SONAR_GROUP: [("multibeam", "tests.plugins.singlebeam:SingleBeam")]})
     with pytest.raises(ConfigError, match="reuses the built-in name"):
-        registry.make_sonar(load_scenario("synthetic"), registry.RunConfig())
+        registry.make_sonar(load_scenario("synthetic"), RunConfig())

@@ -13,6 +13,7 @@ from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.failsafe import PlanningFailure
 from bathyplan.planners.settings import BOConfig
+from bathyplan.planners.swept import SweptCells
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
 from bathyplan.survey.settings import SurveyConfig
@@ -184,3 +185,34 @@ def test_candidates_inside_the_excluded_disc_are_never_proposed():
         assert len(candidates) >= 1
         assert (np.hypot(candidates[:, 0] - centre[0], candidates[:, 1] - centre[1])
                 >= centre[2]).all()
+
+
+def test_the_frontier_sees_unswept_seabed_between_the_search_region_and_the_area_edge():
+    """All of `synthetic` swept but an 8 m strip along the western half of its northern edge,
+    outside the search region (the area shrunk by 10 m): only a frontier that looks up to the
+    area's edge points at the region's edge beside it."""
+    scenario = load_scenario("synthetic")
+    x0, y0, x1, y1 = scenario.area.bounds
+    mid = 0.5 * (x0 + x1)
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(x0, x1, 60_000)
+    y = rng.uniform(y0, y1, 60_000)
+    keep = (y < y1 - 8.0) | (x > mid)
+    x, y = x[keep], y[keep]
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.full((len(x), 3), [0.01, 0, 0.01]))
+    online.train(200)
+    swept = SweptCells.for_area(scenario.area, 4.0)
+    swept.add(x, y)
+    belief = bo.Belief(online.snapshot(), swept)
+    start = bo.Pose(mid + 50.0, 0.5 * (y0 + y1), 0.0)
+    found = {}
+    for to_edge in (False, True):
+        config = dataclasses.replace(FAST_BO, frontier_to_area_edge=to_edge)
+        planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0,
+                                      config, seed=0)
+        points = planner._frontier(belief, start)
+        region_top = y1 - config.border_margin
+        assert np.all(points[:, 1] <= region_top + 1e-9)  # viewpoints stay in the region
+        found[to_edge] = np.any((points[:, 1] == pytest.approx(region_top)) & (points[:, 0] < mid))
+    assert found == {False: False, True: True}

@@ -62,3 +62,40 @@ def test_a_gap_the_map_interpolates_across_is_worth_what_unseen_seabed_is():
     after = path_values(posterior, [path], swath, settings, swept=swept.with_points(*cover.T))
     assert after.new[0] < 0.15 * with_belief.new[0]
     assert abs(after.value[0] - without.value[0]) < 0.15 * without.value[0]
+
+
+def test_with_the_prior_mean_unseen_seabed_is_worth_the_same_whatever_the_map_extrapolates():
+    """Beams on a slope in one half only: the map extrapolates the slope into the other half,
+    where the UCB anomaly would make the deep end worth less than the shallow end. With the
+    prior's mean for seabed no beam has reached, both ends are worth what unseen seabed is."""
+    scenario = load_scenario("synthetic")
+    x0, y0, x1, y1 = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(x0, 0.5 * (x0 + x1), 30_000)
+    y = rng.uniform(y0, y1, 30_000)
+    low, high = scenario.bathymetry.elevation_range
+    z = low + (high - low) * (y - y0) / (y1 - y0)  # deep in the south, shallow in the north
+    online.add_beams(x, y, z, np.full((len(x), 3), [0.01, 0, 0.01]))
+    online.train(300)
+    posterior = online.snapshot()
+    swept = SweptCells.for_area(scenario.area, 1.0)
+    swept.add(x, y)
+    east = x1 - 30.0
+    south = DubinsPath([Pose(east - 40.0, y0 + 20.0, 0.0), Pose(east, y0 + 20.0, 0.0)], 10.0)
+    north = DubinsPath([Pose(east - 40.0, y1 - 20.0, 0.0), Pose(east, y1 - 20.0, 0.0)], 10.0)
+    swath = SwathModel(FanSwath(-1.0, 0.5))
+    anomaly, _ = posterior.predict_relative(np.array([east, east]), np.array([y0 + 20, y1 - 20]))
+    assert anomaly[1] - anomaly[0] > 1.0  # the map extrapolates the slope
+
+    def per_metre(prior_mean):
+        settings = ValueSettings(beta=100.0, unswept_prior_mean=prior_mean)
+        return path_values(posterior, [south, north], swath, settings, swept=swept).mean_objective
+
+    extrapolated, prior = per_metre(False), per_metre(True)
+    assert extrapolated[1] - extrapolated[0] > 1.0
+    assert extrapolated[0] < 9.5  # the deep end: below what unseen seabed is worth
+    # sqrt(beta) x sigma at least 1, anomaly 0 (what is left of the difference is the map's
+    # sigma, which may exceed the prior's a little far from the beams).
+    assert prior.min() >= 10.0 - 1e-9
+    assert abs(prior[1] - prior[0]) < 0.7 * (extrapolated[1] - extrapolated[0])

@@ -91,7 +91,8 @@ class _BOPlanner:
         self._rng = np.random.default_rng(seed)
         self.exclusion_radius = c.exclusion_turning_radii * turning_radius
         self.value_settings = ValueSettings(c.objective, c.beta, c.value_step, c.value_across,
-                                            c.value_cell, c.fantasy_step, c.fantasy_across)
+                                            c.value_cell, c.fantasy_step, c.fantasy_across,
+                                            c.unswept_prior_mean)
         x0, y0, x1, y1 = area.bounds
         m = c.border_margin
         self._region = (x0 + m, y0 + m, x1 - m, y1 - m) if x1 - x0 > 2 * m and y1 - y0 > 2 * m \
@@ -143,13 +144,24 @@ class _BOPlanner:
     def _frontier(self, belief: Belief, pose: Pose) -> np.ndarray:
         """Up to two points outside the excluded disc, from a grid over the whole region: the
         nearest point of (near-)maximal sigma, and the nearest point of (near-)maximal mean sigma
-        within the rollout radius (the centre of the densest unseen seabed). (k, 2), k <= 2."""
+        within the rollout radius (the centre of the densest unseen seabed). (k, 2), k <= 2.
+
+        With ``frontier_to_area_edge`` the grid covers the whole area, not only the search
+        region (the area shrunk by ``border_margin``): the seabed between the region's edge and
+        the area's is what the swaths of viewpoints on the region's edge reach, and a grid that
+        stops at the region never sees it. Points outside the area count as known; a point
+        found outside the region is moved onto it."""
         rx0, ry0, rx1, ry1 = self._region
-        xs = np.arange(rx0, rx1 + 1e-9, _SIGMA_GRID)
-        ys = np.arange(ry0, ry1 + 1e-9, _SIGMA_GRID)
+        x0, y0, x1, y1 = self.area.bounds if self.config.frontier_to_area_edge else self._region
+        xs = np.arange(x0, x1 + 1e-9, _SIGMA_GRID)
+        ys = np.arange(y0, y1 + 1e-9, _SIGMA_GRID)
         xx, yy = np.meshgrid(xs, ys)
         _, sigma = belief.posterior.predict_relative(xx, yy)
         sigma = effective_sigma(belief.swept, xx, yy, sigma)
+        if self.config.frontier_to_area_edge:
+            sigma = np.where(self.area.contains(xx.ravel(), yy.ravel()).reshape(xx.shape),
+                             sigma, 0.0)
+            xx, yy = np.clip(xx, rx0, rx1), np.clip(yy, ry0, ry1)
         width = round(2 * self.config.rollout_radius / _SIGMA_GRID) | 1
         dense = uniform_filter(sigma, size=width, mode="nearest")
         distance = np.hypot(xx - pose.x, yy - pose.y)

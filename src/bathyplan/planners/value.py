@@ -74,6 +74,8 @@ class ValueSettings:
         across: points across the swath at each pose.
         cell: side of the cells that swept seabed is counted in, m.
         fantasy_step, fantasy_across: observation points of the ``variance`` objective.
+        unswept_prior_mean: with a coverage belief, the UCB anomaly of a cell is shrunk to the
+            prior's (0) in proportion to the share of it no beam has reached.
     """
 
     objective: str = "ucb"
@@ -83,6 +85,7 @@ class ValueSettings:
     cell: float = 4.0
     fantasy_step: float = 4.0
     fantasy_across: int = 8
+    unswept_prior_mean: bool = False
 
 
 @dataclass
@@ -195,6 +198,8 @@ def path_values(
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
         if unseen_share is not None:
             sigma = raised_sigma(sigma, unseen_share)
+            if settings.unswept_prior_mean:
+                anomaly = anomaly * (1.0 - unseen_share)
         per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
         value = np.bincount(path_index, weights=per_cell * area, minlength=n)
     elif settings.objective == "variance":
