@@ -24,12 +24,13 @@ class BOConfig:
             horizon box), and every node's include the nearest point of area-wide maximum
             sigma and the nearest centre of the densest unseen seabed.
         frontier_to_area_edge: the frontier search sees the whole area up to its edge, not only
-            the search region (see ``_BOPlanner._frontier``).
+            the search region (see ``_BOPlanner._frontier``; docs/design.md, "Planners").
         unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
             least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
         unswept_prior_mean: with ``unswept_as_unseen``, such seabed also takes the prior's mean
             (anomaly 0) in the UCB integrand, not the map's extrapolation, in proportion to the
-            share of a cell no beam has reached: unseen seabed is the prior, mean and sigma.
+            share of a cell no beam has reached: unseen seabed is the prior, mean and sigma
+            (docs/design.md, "Planners").
         coverage_cell: side of the cells of that coverage belief, m; ``value_cell`` must be a
             whole multiple of it. A cell counts as reached when one beam falls in it, so it
             should be wider than the sonar's across-track beam spacing (docs/design.md,
@@ -56,9 +57,9 @@ class BOConfig:
     max_depth: int = 2
     horizon_radius: float = 60.0
     root_whole_area: bool = True
-    frontier_to_area_edge: bool = False
+    frontier_to_area_edge: bool = True
     unswept_as_unseen: bool = True
-    unswept_prior_mean: bool = False
+    unswept_prior_mean: bool = True
     coverage_cell: float = 4.0
     border_margin: float = 10.0
     path_margin: float = 20.0

@@ -85,7 +85,7 @@ class ValueSettings:
     cell: float = 4.0
     fantasy_step: float = 4.0
     fantasy_across: int = 8
-    unswept_prior_mean: bool = False
+    unswept_prior_mean: bool = True
 
 
 @dataclass
