@@ -131,8 +131,8 @@ class GroundTruthEvaluator:
                 it the near/far sigmas are NaN.
         """
         mean, std = online_map.predict(self.x, self.y)
-        diagnostics = {name: float(online_map.diagnostics().get(name, np.nan))
-                       for name in DIAGNOSTIC_FIELDS}
+        given = online_map.diagnostics()
+        diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
         noise = diagnostics["noise_sigma_m"]
         total_std = np.sqrt(std**2 + noise**2) if math.isfinite(noise) else std
         error = mean - self.truth
