@@ -7,7 +7,8 @@
     from a git worktree in the same benchmark): final RMSE, inducing points inside the area,
     sigma contrast (median sigma > 30 m from every beam over median sigma within 2 m, at a third
     of the survey), the least share of cells within 2 sigma over the checkpoints, and wall time
-    over simulated time (target <= 0.05);
+    over simulated time (target <= 0.05), whole and onboard (less the metrics, checkpoints and
+    logs);
 (d) final RMSE with and without uncertain inputs trained on the same beams of a whole lawn-mower,
     for each navigation profile (dvl-ins, dead-reckoning, usbl), on sh2007-5ha and on the steep
     canyon, with the beams' input sigma beside the lengthscale.
@@ -68,10 +69,13 @@ def _survey_row(label: str, scenario: str, out: Path) -> str:
         third = min(rows, key=lambda r: abs(float(r["distance_m"]) - summary["distance_m"] / 3))
         contrast = f"{float(third['sigma_far_m']) / float(third['sigma_near_m']):.1f}x"
         within = f"{100 * min(float(r['within_2sigma']) for r in rows):.1f} %"
+    onboard = ""
+    if "onboard_realtime_factor" in summary:  # without the metrics, checkpoints and logs
+        onboard = f" (onboard {summary['onboard_realtime_factor']:.3f})"
     return (f"    {label:<9} {scenario:<12} RMSE {float(rows[0]['rmse_m']):.3f} -> "
             f"{float(rows[-1]['rmse_m']):.3f} m | inducing inside {100 * inside:5.1f} % | "
             f"sigma contrast {contrast} | least within 2 sigma {within} | wall/sim "
-            f"{summary['wall_time_s'] / summary['duration_s']:.3f}")
+            f"{summary['wall_time_s'] / summary['duration_s']:.3f}{onboard}")
 
 
 def _collect(scenario, config):

@@ -1,4 +1,7 @@
+import time
+
 import numpy as np
+import pytest
 
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
@@ -26,3 +29,23 @@ def test_nees_is_the_mahalanobis_length_of_the_error():
     error = navigation_error(trajectory)
     assert error["final_m"] == 5.0 and error["final_nees"] == 2.0
     assert error["nees_within_95"] == 1.0
+
+
+def test_the_summary_counts_the_observers_time_apart_from_the_vehicles(fast_config):
+    scenario = load_scenario("synthetic")
+    config = fast_config.replace("survey", budget=300.0)
+    calls = []
+
+    def slow_observer(event):
+        calls.append(event.distance)
+        time.sleep(0.02)
+
+    result = run_survey(scenario, make_planner("lawnmower", scenario, config), config,
+                        observers=[slow_observer])
+    record = summary(result, scenario, "lawnmower")
+    spent = record["wall_times_s"]
+    assert set(spent) == {"planning", "training", "observers"}
+    assert spent["observers"] >= 0.02 * len(calls) > 0
+    assert sum(spent.values()) <= record["wall_time_s"] + 1e-3
+    assert record["onboard_realtime_factor"] == pytest.approx(
+        (record["wall_time_s"] - spent["observers"]) / record["duration_s"], abs=1e-4)

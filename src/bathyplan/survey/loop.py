@@ -82,6 +82,10 @@ class SurveyResult:
         coverage: final share of area cells swept by a swath.
         end_reason: ``"pattern complete"`` or ``"budget reached"``.
         wall_time: seconds the simulation took.
+        wall_times: where they went, s: ``planning`` (the planner's calls), ``training`` (the
+            map's training steps) and ``observers`` (metrics against the ground truth,
+            checkpoints, logs: work a vehicle would not do); the rest is the simulated
+            vehicle, navigation and sonar.
     """
 
     trajectory: dict[str, np.ndarray]
@@ -93,6 +97,7 @@ class SurveyResult:
     coverage: float
     end_reason: str
     wall_time: float
+    wall_times: dict[str, float] = field(default_factory=dict)
     coverage_grid: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0), bool))
 
 
@@ -208,6 +213,7 @@ class SurveyLoop:
         self.plans: list[dict[str, Any]] = []
         self.paths: list[DubinsPath] = []
         self.pings = 0
+        self.wall_times = {"planning": 0.0, "training": 0.0, "observers": 0.0}
         # Plans closed so far, and the distance and coverage when the last one was closed.
         self._closed = 0
         self._closed_at = (0.0, 0.0)
@@ -231,7 +237,7 @@ class SurveyLoop:
             trajectory=self._log.arrays(), beams=self.session.beams, plans=self.plans,
             paths=self.paths, distance=self.distance, duration=self.pings * self.dt,
             coverage=coverage.fraction, end_reason=end_reason,
-            wall_time=time.perf_counter() - wall_start,
+            wall_time=time.perf_counter() - wall_start, wall_times=dict(self.wall_times),
             coverage_grid=coverage.covered & coverage.area_mask)
 
     def _fly(self) -> str:
@@ -304,12 +310,17 @@ class SurveyLoop:
         self.pings += n
         event = ChunkEvent(beams, self.pings * dt, self.distance, n * dt,
                            self._coverage.fraction, self.pings, stored)
+        t0 = time.perf_counter()
         for observer in self.observers:
             if hasattr(observer, "before_training"):
                 observer.before_training(event)
+        t1 = time.perf_counter()
         self.session.train_for(n * dt)
+        t2 = time.perf_counter()
         for observer in self.observers:
             observer(event)
+        self.wall_times["observers"] += (t1 - t0) + (time.perf_counter() - t2)
+        self.wall_times["training"] += t2 - t1
 
     def _request_plan(self, start_pose, time_available: float) -> DubinsPath | None:
         cfg = self.config.survey
@@ -323,6 +334,7 @@ class SurveyLoop:
                                       time_s=sim_time,
                                       remaining_budget=self.budget - self.distance)
         elapsed = time.perf_counter() - t0
+        self.wall_times["planning"] += elapsed
         if plan is None:
             return None
         if plan.path.length < self.ds:
@@ -351,9 +363,11 @@ class SurveyLoop:
         record["flown_m"] = round(length, 3)
         record["swept_m2_per_m"] = round(
             (fraction - coverage) * self.scenario.area.size_m2 / length, 4) if length > 0 else 0.0
+        t0 = time.perf_counter()
         for observer in self.observers:
             if hasattr(observer, "plan_flown"):
                 observer.plan_flown(record)
+        self.wall_times["observers"] += time.perf_counter() - t0
         self._closed += 1
         self._closed_at = (self.distance, fraction)
 
