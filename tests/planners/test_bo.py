@@ -109,11 +109,37 @@ def test_an_injected_botorch_failure_falls_back_and_the_survey_completes(tmp_pat
 
     monkeypatch.setattr(bo, "optimise_ucb", all_fail)
     _, out = _run(tmp_path, "allfail")
-    assert {p["outcome"] for p in _plans(out)[1:]} == {"random fallback"}
+    assert {p["outcome"] for p in _plans(out)[1:]} == {"frontier fallback"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["distance_m"] >= 300.0
     assert summary["layer_outcomes"]["tree"] == {"failed": len(_plans(out)) - 1}
     assert summary["layer_outcomes"]["myopic"] == {"failed": len(_plans(out)) - 1}
+    assert summary["layer_outcomes"]["frontier"] == {"ok": len(_plans(out)) - 1}
+
+    def frontier_fails(*args, **kwargs):
+        raise PlanningFailure("injected frontier failure")
+
+    monkeypatch.setattr(bo._BOPlanner, "_frontier", frontier_fails)
+    _, out = _run(tmp_path, "nofrontier")
+    plans = _plans(out)[1:]
+    assert {p["outcome"] for p in plans} == {"random fallback"}
+    assert all("injected frontier" in p["frontier_error"] for p in plans)
+
+
+def test_a_myopic_optimum_inside_the_excluded_disc_falls_back_to_the_frontier(tmp_path,
+                                                                               monkeypatch):
+    def inside_the_disc(*args, **kwargs):
+        return np.zeros((0, 2)), math.nan  # what optimise_ucb returns when every point is excluded
+
+    monkeypatch.setattr(bo, "optimise_ucb", inside_the_disc)
+    _, out = _run(tmp_path, "disc", planner="myopic")
+    plans = _plans(out)[1:]
+    assert plans and {p["outcome"] for p in plans} == {"frontier fallback"}
+    radius = FAST_BO.exclusion_turning_radii * 10.0
+    for p in plans:
+        assert p["viewpoint"] in p["candidates"]
+        assert math.hypot(p["viewpoint"][0] - p["start"][0],
+                          p["viewpoint"][1] - p["start"][1]) >= radius - 1e-6
 
 
 @pytest.mark.parametrize("layer", ["optimise_ucb", "optimise_heading", "path_values"])

@@ -21,9 +21,11 @@ among its UCB optimum and those two frontier points, the one whose path is worth
 Fail-safes (the paper's §III-D) catch only numerical failures
 (:data:`~bathyplan.planners.failsafe.NUMERICAL_FAILURES`), in order: ``partial tree`` (the anytime
 tree's best root child at the deadline), ``myopic fallback`` (the myopic UCB optimum, computed
-first, if it converged), ``random fallback`` (a uniform viewpoint in the horizon region outside
-the excluded disc). When no time is left for layer 2, the heading points from the start to the
-viewpoint. Before the map holds any beam, the first segment runs straight ahead (``initial``).
+first, if it converged), ``frontier fallback`` (without a UCB optimum, as when it lies inside the
+excluded disc: the frontier point worth most per metre), ``random fallback`` (a uniform
+viewpoint in the horizon region outside the excluded disc). When no time is left for layer 2,
+the heading points from the start to the viewpoint. Before the map holds any beam, the first
+segment runs straight ahead (``initial``).
 Each plan records every layer's outcome under ``layers``.
 """
 
@@ -288,8 +290,7 @@ class _BOPlanner:
                 viewpoint, tree_heading, record["myopic_choice"], record["candidates"] = \
                     self._myopic_choice(belief, start, myopic_xy)
         if viewpoint is None:
-            viewpoint = self._random_viewpoint(start)
-            outcome = "random fallback"
+            viewpoint, tree_heading, outcome = self._fallback(belief, start, record, layers)
 
         x, y = (float(v) for v in viewpoint)
         t0 = time.perf_counter()
@@ -318,6 +319,26 @@ class _BOPlanner:
             "timing": {k: round(v, 4) for k, v in timing.items()},
         })
         return Plan(path, record)
+
+    def _fallback(self, belief: Belief, start: Pose, record: dict[str, Any],
+                  layers: dict[str, str]) -> tuple[np.ndarray, float | None, str]:
+        """Without a UCB optimum or a tree: the frontier point whose best edge is worth most per
+        metre (``frontier fallback``), else a random viewpoint (``random fallback``).
+        (viewpoint, arrival heading or None, outcome)."""
+        try:
+            frontier = self._frontier(belief, start)
+            if len(frontier):
+                poses, values = self._best_edges(belief, start, frontier)
+                k = int(np.argmax(self._score(values)))
+                layers["frontier"] = "ok"
+                record["candidates"] = [[round(float(a), 3), round(float(b), 3)]
+                                        for a, b in frontier]
+                return frontier[k], poses[k].yaw, "frontier fallback"
+            layers["frontier"] = "empty"
+        except NUMERICAL_FAILURES as exc:
+            layers["frontier"] = "failed"
+            record["frontier_error"] = describe(exc)
+        return self._random_viewpoint(start), None, "random fallback"
 
     # --- tree callbacks -----------------------------------------------------------------
     def _myopic_choice(self, belief: Belief, start: Pose, ucb_optimum: np.ndarray
