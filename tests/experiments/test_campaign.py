@@ -124,6 +124,15 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["final_coverage"]) == pytest.approx(coverage, abs=1e-4)
     shares = [float(v) for k, v in rows["myopic"].items() if k.startswith("plans_") and v]
     assert sum(shares) == pytest.approx(1.0)
+    folders = [out / f"synthetic/myopic/seed{k:03d}" for k in (0, 1)]
+    t_r = [p["timing"]["total_s"] for f in folders
+           for p in map(json.loads, (f / "plans.jsonl").read_text().splitlines())
+           if p["outcome"] != "initial"]
+    assert float(rows["myopic"]["median_t_r_s"]) == pytest.approx(np.median(t_r))
+    summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+    assert float(rows["myopic"]["median_onboard_realtime_factor"]) == pytest.approx(
+        np.median([s["onboard_realtime_factor"] for s in summaries]))
+    assert rows["lawnmower"]["median_t_r_s"] == ""  # the lawn-mower times no plan
 
 
 def test_ray_and_process_pool_give_identical_metrics(tmp_path):

@@ -7,9 +7,10 @@
   checkpoints of seed 0.
 - Table II: each planner component's time (mean ± std over all plans) and t_r.
 - A summary per scenario and planner (docs/design.md, "Evaluation"): distance to finish, the first d with
-  RMSE(d) <= RMSE_LM(final) + 0.02 RMSE(0), and the saving 1 - d_finish / d_LM; the residual
+  RMSE(d) <= RMSE_LM(final) + 0.01 RMSE(0), and the saving 1 - d_finish / d_LM; the residual
   error gap (final RMSE minus the lawn-mower's) as a share of RMSE(0); final coverage; and the
-  share of plans per outcome. Written to ``report.md`` and ``summary.csv``.
+  share of plans per outcome; the median planning iteration t_r and the median wall over simulated
+  time, whole and onboard. Written to ``report.md`` and ``summary.csv``.
 """
 
 from __future__ import annotations
@@ -103,6 +104,24 @@ def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
             "least_sweep_m2_per_m": float(min(least)) if least else float("nan")}
 
 
+def _speed(group: list[dict]) -> dict[str, float]:
+    """Median planning iteration t_r over the plans that timed one, and the median over runs of
+    wall over simulated time, whole and onboard (less the metrics and logs; NaN for runs
+    recorded before it was)."""
+    t_r = [p["timing"]["total_s"] for r in group for p in r["plans"]
+           if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
+    whole = [r["summary"].get("realtime_factor") for r in group]
+    onboard = [r["summary"].get("onboard_realtime_factor") for r in group]
+
+    def median(values: list) -> float:
+        kept = [float(v) for v in values if isinstance(v, int | float)]
+        return float(np.median(kept)) if kept and len(kept) == len(values) else float("nan")
+
+    return {"median_t_r_s": median(t_r) if t_r else float("nan"),
+            "median_realtime_factor": median(whole),
+            "median_onboard_realtime_factor": median(onboard)}
+
+
 def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
     """One row per (scenario, planner), means over seeds."""
     rows = []
@@ -137,6 +156,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
+            **_speed(group),
             **{f"plans_{k.replace(' ', '_')}": v / total for k, v in sorted(outcomes.items())},
         })
     return rows
@@ -288,6 +308,12 @@ def write_report(root: Path) -> Path:
                 f"{_number(row['median_swept_m2_per_m'], 1)} | "
                 f"{_number(row['least_sweep_m2_per_m'], 1)} | "
                 f"{shares} |")
+        lines += ["", "| planner | median t_r (s) | wall / simulated time | onboard (less the "
+                  "metrics and logs) |", "| --- | --- | --- | --- |"]
+        for row in (r for r in rows if r["scenario"] == scenario):
+            lines.append(f"| {row['planner']} | {_number(row['median_t_r_s'], 3)} | "
+                         f"{_number(row['median_realtime_factor'], 3)} | "
+                         f"{_number(row['median_onboard_realtime_factor'], 3)} |")
         lines.append("")
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
               "| planner | component | time |", "| --- | --- | --- |"]
