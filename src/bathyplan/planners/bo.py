@@ -328,12 +328,9 @@ class _BOPlanner:
         try:
             frontier = self._frontier(belief, start)
             if len(frontier):
-                poses, values = self._best_edges(belief, start, frontier)
-                k = int(np.argmax(self._score(values)))
+                k, heading, record["candidates"] = self._most_per_metre(belief, start, frontier)
                 layers["frontier"] = "ok"
-                record["candidates"] = [[round(float(a), 3), round(float(b), 3)]
-                                        for a, b in frontier]
-                return frontier[k], poses[k].yaw, "frontier fallback"
+                return frontier[k], heading, "frontier fallback"
             layers["frontier"] = "empty"
         except NUMERICAL_FAILURES as exc:
             layers["frontier"] = "failed"
@@ -345,12 +342,17 @@ class _BOPlanner:
                        ) -> tuple[np.ndarray, float, str, list[list[float]]]:
         """Among the UCB optimum and the frontier points, the one whose best edge is worth most
         per metre: (viewpoint, arrival heading, which one, all the candidates)."""
-        frontier = self._frontier(belief, start)
-        candidates = np.vstack([ucb_optimum[None], frontier])
+        candidates = np.vstack([ucb_optimum[None], self._frontier(belief, start)])
+        k, heading, listed = self._most_per_metre(belief, start, candidates)
+        return candidates[k], heading, "ucb optimum" if k == 0 else "frontier", listed
+
+    def _most_per_metre(self, belief: Belief, start: Pose, candidates: np.ndarray
+                        ) -> tuple[int, float, list[list[float]]]:
+        """The candidate (k, 2) whose best edge is worth most per metre: (its index, its
+        arrival heading, the candidates rounded for the plan's record)."""
         poses, values = self._best_edges(belief, start, candidates)
         k = int(np.argmax(self._score(values)))
-        return (candidates[k], poses[k].yaw, "ucb optimum" if k == 0 else "frontier",
-                [[round(float(a), 3), round(float(b), 3)] for a, b in candidates])
+        return k, poses[k].yaw, [[round(float(a), 3), round(float(b), 3)] for a, b in candidates]
 
     def _expand(self, node: Node) -> Expansion:
         belief: Belief = node.belief
