@@ -1,9 +1,14 @@
 import math
 
 import numpy as np
+import pytest
+import torch
 
+from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
-from bathyplan.planners.value import SwathModel, ValueSettings, path_values
+from bathyplan.planners.acquisition import PosteriorModel
+from bathyplan.planners.settings import BOConfig
+from bathyplan.planners.value import MEAN_TERMS, SwathModel, ValueSettings, path_values
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import FanSwath
@@ -41,3 +46,49 @@ def test_ucb_on_unseen_seabed_is_sqrt_beta_per_square_metre():
     values = path_values(posterior, [path], SwathModel(FanSwath(-1.0, 1.0)), ValueSettings(beta=100.0))
     # Unseen seabed: anomaly 0 and relative sigma 1 (the prior), so the mean objective is 10.
     assert abs(values.mean_objective[0] - 10.0) < 0.2
+
+
+class _Shifted:
+    """A posterior whose anomaly is the wrapped one's minus ``shift`` (deeper seabed)."""
+
+    def __init__(self, posterior, shift):
+        self._posterior, self._shift = posterior, shift
+
+    def __getattr__(self, name):
+        return getattr(self._posterior, name)
+
+    def predict_relative(self, x, y):
+        anomaly, sigma = self._posterior.predict_relative(x, y)
+        return anomaly - self._shift, sigma
+
+    def joint_relative(self, points):
+        mean, cov = self._posterior.joint_relative(points)
+        return mean - self._shift, cov
+
+
+def test_the_ucb_mean_term_can_count_deep_seabed_like_shallow_or_not_at_all():
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    path = DubinsPath([Pose(x0 + 100.0, y0 + 60.0, 0.5), Pose(x0 + 160.0, y0 + 120.0, 0.9)], 10.0)
+    deep = _Shifted(posterior, 2.0)  # unseen seabed two prior sigmas below the chart's centre
+    objective = {term: path_values(deep, [path], SwathModel(FanSwath(-1.0, 1.0)),
+                                   ValueSettings(beta=100.0, mean_term=term)).mean_objective[0]
+                 for term in MEAN_TERMS}
+    assert abs(objective["signed"] - 8.0) < 0.2  # the paper's UCB: deep seabed is worth less
+    assert abs(objective["absolute"] - 12.0) < 0.2
+    assert abs(objective["none"] - 10.0) < 0.2
+
+
+def test_the_acquisitions_model_applies_the_same_mean_term():
+    _, posterior = _prior_posterior()
+    deep = _Shifted(posterior, 2.0)
+    points = torch.tensor([[[150.0, 150.0], [160.0, 170.0]]], dtype=torch.float64)
+    for term, expected in (("signed", -2.0), ("absolute", 2.0), ("none", 0.0)):
+        mean = PosteriorModel(deep, mean_term=term).posterior(points).mean
+        assert torch.allclose(mean.squeeze(), torch.full((2,), expected, dtype=torch.float64),
+                              atol=0.1), term
+
+
+def test_an_unknown_mean_term_is_refused():
+    with pytest.raises(ConfigError, match="mean_term"):
+        BOConfig(mean_term="shallow")

@@ -23,15 +23,19 @@ from gpytorch.distributions import MultivariateNormal
 
 from bathyplan.map.base import MapPosterior
 from bathyplan.planners.failsafe import PlanningFailure
+from bathyplan.planners.value import ucb_mean_term
 
 
 class PosteriorModel(Model):
-    """A single-output BoTorch model backed by a frozen sparse posterior (relative units)."""
+    """A single-output BoTorch model backed by a frozen sparse posterior (relative units), its
+    mean passed through the UCB's mean term (:func:`~bathyplan.planners.value.ucb_mean_term`)."""
 
-    def __init__(self, posterior: MapPosterior, jitter: float = 1e-6) -> None:
+    def __init__(self, posterior: MapPosterior, jitter: float = 1e-6,
+                 mean_term: str = "signed") -> None:
         super().__init__()
         self._posterior = posterior
         self._jitter = jitter
+        self._mean_term = mean_term
 
     @property
     def num_outputs(self) -> int:
@@ -44,6 +48,7 @@ class PosteriorModel(Model):
     def posterior(self, X: torch.Tensor, output_indices=None, observation_noise=False,
                   posterior_transform=None, **kwargs) -> GPyTorchPosterior:
         mean, cov = self._posterior.joint_relative(X)
+        mean = ucb_mean_term(mean, self._mean_term)
         eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
         return GPyTorchPosterior(MultivariateNormal(mean, cov + self._jitter * eye))
 
@@ -69,7 +74,7 @@ class DiscPenalty(torch.nn.Module):
 def optimise_ucb(
     posterior: MapPosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
-    exclude: tuple[float, float, float] | None = None,
+    exclude: tuple[float, float, float] | None = None, mean_term: str = "signed",
 ) -> tuple[np.ndarray, float]:
     """Maximise UCB (q = 1, analytic) or qUCB (q > 1, Monte Carlo) over a box.
 
@@ -78,6 +83,7 @@ def optimise_ucb(
         seed: seeds the raw-sample initialisation and the QMC sampler (no global state).
         exclude: (x, y, radius) of a disc the candidates must avoid; candidates the optimiser
             still leaves inside it are dropped.
+        mean_term: the UCB's mean term (:data:`~bathyplan.planners.value.MEAN_TERMS`).
 
     Returns:
         (k, 2) candidates, k <= q (points inside the excluded disc dropped), and the
@@ -86,7 +92,7 @@ def optimise_ucb(
     Raises:
         PlanningFailure: the optimisation did not produce finite candidates.
     """
-    model = PosteriorModel(posterior)
+    model = PosteriorModel(posterior, mean_term=mean_term)
     acquisition: AcquisitionFunction
     if q == 1:
         acquisition = UpperConfidenceBound(model, beta=beta)

@@ -94,7 +94,7 @@ class _BOPlanner:
         self.exclusion_radius = c.exclusion_turning_radii * turning_radius
         self.value_settings = ValueSettings(c.objective, c.beta, c.value_step, c.value_across,
                                             c.value_cell, c.fantasy_step, c.fantasy_across,
-                                            c.unswept_prior_mean)
+                                            c.unswept_prior_mean, c.mean_term)
         x0, y0, x1, y1 = area.bounds
         m = c.border_margin
         self._region = (x0 + m, y0 + m, x1 - m, y1 - m) if x1 - x0 > 2 * m and y1 - y0 > 2 * m \
@@ -250,7 +250,7 @@ class _BOPlanner:
         try:
             myopic, _ = optimise_ucb(posterior, self.horizon_bounds(start, root=True), c.beta, 1,
                                      self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
-                                     exclude=self._exclusion(start))
+                                     exclude=self._exclusion(start), mean_term=c.mean_term)
             if len(myopic) == 0:
                 raise PlanningFailure("the UCB optimum lies inside the excluded disc")
             myopic_xy = myopic[0]
@@ -360,7 +360,8 @@ class _BOPlanner:
         root = node.depth == 0
         candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),
                                      c.beta, c.q, self._seed(), c.num_restarts, c.raw_samples,
-                                     c.maxiter, c.mc_samples, exclude=self._exclusion(node.pose))
+                                     c.maxiter, c.mc_samples, exclude=self._exclusion(node.pose),
+                                     mean_term=c.mean_term)
         if c.root_whole_area:
             candidates = np.vstack([candidates, self._frontier(belief, node.pose)])
         if len(candidates) == 0:

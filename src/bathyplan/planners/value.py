@@ -13,7 +13,8 @@ Objectives (``[bo] objective``), both in the map's relative units (unseen seabed
 :mod:`bathyplan.map.posterior`):
 
 - ``ucb`` (the paper's): anomaly + sqrt(beta) sigma. Unseen seabed scores about sqrt(beta),
-  surveyed seabed a few units at most.
+  surveyed seabed a few units at most. ``[bo] mean_term`` chooses the anomaly's part: signed (the
+  paper's, deep seabed worth less), absolute or none (:func:`ucb_mean_term`).
 - ``variance``: the integrated reduction of the posterior variance when the path's own swath is
   observed (closed-form conditioning of the sparse posterior), over every cell within one
   lengthscale of the swath, each counted once: the seabed a path makes known, including what
@@ -31,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -39,6 +41,9 @@ from bathyplan.planners.swept import SweptCells, effective_sigma, raised_sigma
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.sonar import SwathGeometry, starboard
 from bathyplan.world.vehicle import DubinsPath
+
+if TYPE_CHECKING:
+    import torch
 
 OBJECTIVES = ("ucb", "variance")
 
@@ -76,6 +81,7 @@ class ValueSettings:
         fantasy_step, fantasy_across: observation points of the ``variance`` objective.
         unswept_prior_mean: with a coverage belief, the UCB anomaly of a cell is shrunk to the
             prior's (0) in proportion to the share of it no beam has reached.
+        mean_term: the UCB's mean term, one of :data:`MEAN_TERMS`.
     """
 
     objective: str = "ucb"
@@ -86,6 +92,26 @@ class ValueSettings:
     fantasy_step: float = 4.0
     fantasy_across: int = 8
     unswept_prior_mean: bool = True
+    mean_term: str = "signed"
+
+
+ArrayT = TypeVar("ArrayT", np.ndarray, "torch.Tensor")
+
+MEAN_TERMS = ("signed", "absolute", "none")
+"""The UCB's mean term: the anomaly as the paper has it (``signed``: shallow seabed scores higher,
+deep seabed lower), its absolute value (a pit counts as much as a bank), or none (sigma alone)."""
+
+
+def ucb_mean_term(anomaly: ArrayT, how: str) -> ArrayT:
+    """The mean term of the UCB from the anomaly (relative units; numpy array or torch tensor,
+    any shape)."""
+    if how == "signed":
+        return anomaly
+    if how == "absolute":
+        return abs(anomaly)
+    if how == "none":
+        return anomaly * 0.0
+    raise ValueError(f"unknown mean term {how!r}; expected one of {MEAN_TERMS}")
 
 
 @dataclass
@@ -196,6 +222,7 @@ def path_values(
     n = len(paths)
     if settings.objective == "ucb":
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
+        anomaly = ucb_mean_term(anomaly, settings.mean_term)
         if unseen_share is not None:
             sigma = raised_sigma(sigma, unseen_share)
             if settings.unswept_prior_mean:
