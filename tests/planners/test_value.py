@@ -7,8 +7,8 @@ import torch
 from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import PosteriorModel
-from bathyplan.planners.settings import BOConfig
-from bathyplan.planners.value import MEAN_TERMS, SwathModel, ValueSettings, path_values
+from bathyplan.planners.settings import MEAN_TERMS, BOConfig
+from bathyplan.planners.value import SwathModel, ValueSettings, path_values
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import FanSwath

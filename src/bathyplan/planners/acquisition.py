@@ -83,7 +83,7 @@ def optimise_ucb(
         seed: seeds the raw-sample initialisation and the QMC sampler (no global state).
         exclude: (x, y, radius) of a disc the candidates must avoid; candidates the optimiser
             still leaves inside it are dropped.
-        mean_term: the UCB's mean term (:data:`~bathyplan.planners.value.MEAN_TERMS`).
+        mean_term: the UCB's mean term (:data:`~bathyplan.planners.settings.MEAN_TERMS`).
 
     Returns:
         (k, 2) candidates, k <= q (points inside the excluded disc dropped), and the

@@ -6,6 +6,10 @@ from dataclasses import dataclass
 
 from bathyplan.errors import ConfigError
 
+MEAN_TERMS = ("signed", "absolute", "none")
+"""The UCB's mean term: the anomaly as the paper has it (``signed``: shallow seabed scores higher,
+deep seabed lower), its absolute value (a pit counts as much as a bank), or none (sigma alone)."""
+
 
 @dataclass(frozen=True)
 class BOConfig:
@@ -99,8 +103,8 @@ class BOConfig:
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise ConfigError(f"BOConfig.value_cell ({self.value_cell}) must be a whole multiple "
                               f"of coverage_cell ({self.coverage_cell})")
-        if self.mean_term not in ("signed", "absolute", "none"):
-            raise ConfigError(f"BOConfig.mean_term must be 'signed', 'absolute' or 'none', got "
+        if self.mean_term not in MEAN_TERMS:
+            raise ConfigError(f"BOConfig.mean_term must be one of {MEAN_TERMS}, got "
                               f"{self.mean_term!r}")
         if self.objective not in ("ucb", "variance"):
             raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, TypeVar
 import numpy as np
 
 from bathyplan.map.base import MapPosterior
+from bathyplan.planners.settings import MEAN_TERMS
 from bathyplan.planners.swept import SweptCells, effective_sigma, raised_sigma
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.sonar import SwathGeometry, starboard
@@ -81,7 +82,8 @@ class ValueSettings:
         fantasy_step, fantasy_across: observation points of the ``variance`` objective.
         unswept_prior_mean: with a coverage belief, the UCB anomaly of a cell is shrunk to the
             prior's (0) in proportion to the share of it no beam has reached.
-        mean_term: the UCB's mean term, one of :data:`MEAN_TERMS`.
+        mean_term: the UCB's mean term, one of
+            :data:`~bathyplan.planners.settings.MEAN_TERMS`.
     """
 
     objective: str = "ucb"
@@ -96,11 +98,6 @@ class ValueSettings:
 
 
 ArrayT = TypeVar("ArrayT", np.ndarray, "torch.Tensor")
-
-MEAN_TERMS = ("signed", "absolute", "none")
-"""The UCB's mean term: the anomaly as the paper has it (``signed``: shallow seabed scores higher,
-deep seabed lower), its absolute value (a pit counts as much as a bank), or none (sigma alone)."""
-
 
 def ucb_mean_term(anomaly: ArrayT, how: str) -> ArrayT:
     """The mean term of the UCB from the anomaly (relative units; numpy array or torch tensor,
