@@ -8,7 +8,11 @@ per kind, each entry naming a factory:
   (:class:`~bathyplan.planners.base.Planner`); chosen by ``--planner NAME``. A factory's
   ``needs_map`` attribute (default ``False``) says whether the planner plans on the map; it is
   read before the planner is built, so a survey knows whether to train a map and which budget
-  to give. A planner class with that constructor and attribute will do.
+  to give. A factory's ``settings_sections`` attribute names the planner-specific sections of
+  the configuration it reads (of ``lawnmower`` and ``bo``); the others are left out of its runs'
+  settings fingerprint, so a campaign keeps its finished runs when a setting they never read
+  changes. Without the attribute every section counts. A planner class with that constructor
+  and those attributes will do.
 - ``bathyplan.sonars``: ``factory(scenario, config) -> Sonar``
   (:class:`~bathyplan.world.sonar.Sonar`); chosen by ``[sonar] model``.
 - ``bathyplan.maps``: ``factory(scenario, config, seed) -> MapModel``
@@ -139,6 +143,10 @@ def make_map(scenario: Scenario, config: RunConfig, seed: int = 0) -> MapModel:
 
 
 # --- planners -------------------------------------------------------------------------------
+PLANNER_SECTIONS = ("lawnmower", "bo")
+"""The configuration sections only some planners read (see ``settings_sections`` above)."""
+
+
 def _lawnmower(scenario: Scenario, config: RunConfig) -> Planner:
     return LawnmowerPlanner(scenario.bathymetry, scenario.area, config.vehicle,
                             swath_geometry(scenario, config), config.lawnmower)
@@ -149,11 +157,16 @@ def _adaptive(scenario: Scenario, config: RunConfig) -> Planner:
                                swath_geometry(scenario, config), config.lawnmower)
 
 
+_lawnmower.settings_sections = ("lawnmower",)  # type: ignore[attr-defined]
+_adaptive.settings_sections = ("lawnmower",)  # type: ignore[attr-defined]
+
+
 def _bo(kind: type[MyopicPlanner] | type[NonMyopicPlanner]) -> PlannerFactory:
     def factory(scenario: Scenario, config: RunConfig) -> Planner:
         return kind(scenario.area, SwathModel(swath_geometry(scenario, config)),
                     config.vehicle.turning_radius, config.bo, seed=config.survey.seed)
     factory.needs_map = True  # type: ignore[attr-defined]
+    factory.settings_sections = ("bo",)  # type: ignore[attr-defined]
     return factory
 
 
@@ -181,6 +194,17 @@ def needs_map(name: str) -> bool:
         ConfigError: no planner has that name.
     """
     return bool(getattr(PLANNERS.get(name), "needs_map", False))
+
+
+def unread_sections(name: str) -> tuple[str, ...]:
+    """The planner-specific configuration sections the planner called ``name`` does not read
+    (left out of its runs' settings fingerprint).
+
+    Raises:
+        ConfigError: no planner has that name.
+    """
+    read = getattr(PLANNERS.get(name), "settings_sections", PLANNER_SECTIONS)
+    return tuple(section for section in PLANNER_SECTIONS if section not in read)
 
 
 def make_planner(name: str, scenario: Scenario, config: RunConfig) -> Planner:

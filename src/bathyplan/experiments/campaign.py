@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.registry import available_planners, needs_map
+from bathyplan.registry import available_planners, needs_map, unread_sections
 from bathyplan.world.scenarios import load_scenario
 
 INCOMPLETE = ".incomplete"
@@ -179,18 +179,22 @@ def settings_conflicts(jobs: Sequence[tuple[RunSpec, RunConfig]], root: Path
         found = finished_fingerprint(root / spec.relative)
         if found is None or found == settings_fingerprint(spec.scenario, spec.planner, config):
             continue
-        conflicts.append((spec, _difference(root / spec.relative / "config.toml", config)))
+        conflicts.append((spec, _difference(root / spec.relative / "config.toml", config,
+                                            spec.planner)))
     return conflicts
 
 
-def _difference(stored: Path, config: RunConfig) -> str:
-    """The first few settings that differ between a run's ``config.toml`` and ``config``."""
+def _difference(stored: Path, config: RunConfig, planner: str) -> str:
+    """The first few settings ``planner`` reads that differ between a run's ``config.toml``
+    and ``config``."""
     try:
         old = tomllib.loads(stored.read_text())
     except (OSError, tomllib.TOMLDecodeError):
         return "its config.toml cannot be read"
     changes = []
     for section, values in config.to_dict().items():
+        if section in unread_sections(planner):
+            continue
         before = old.get(section, {})
         for key in sorted(set(values) | set(before)):
             if before.get(key) != values.get(key):

@@ -11,7 +11,13 @@ from typing import Any
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.planners.lawnmower import LawnmowerPlanner
-from bathyplan.registry import make_map, make_planner, needs_map, swath_geometry
+from bathyplan.registry import (
+    make_map,
+    make_planner,
+    needs_map,
+    swath_geometry,
+    unread_sections,
+)
 from bathyplan.survey.checks import check_geometry, check_size
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import ChunkEvent, run_survey
@@ -32,9 +38,13 @@ def scenario_record(scenario: Scenario) -> dict[str, Any]:
 
 def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfig) -> str:
     """sha256 of what decides a run's result: the scenario's name, the planner and every
-    resolved setting (seed and budget included). Stored in ``summary.json``; campaigns compare
-    it to know whether a finished run was made with the settings asked for now."""
-    settings = {"scenario": scenario_name, "planner": planner_name, **config.to_dict()}
+    resolved setting it reads (seed and budget included; the sections of other planners left
+    out, see :func:`~bathyplan.registry.unread_sections`). Stored in ``summary.json``;
+    campaigns compare it to know whether a finished run was made with the settings asked for
+    now."""
+    sections = {name: values for name, values in config.to_dict().items()
+                if name not in unread_sections(planner_name)}
+    settings = {"scenario": scenario_name, "planner": planner_name, **sections}
     text = json.dumps(settings, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
