@@ -89,7 +89,7 @@ def test_with_the_prior_mean_unseen_seabed_is_worth_the_same_whatever_the_map_ex
     assert anomaly[1] - anomaly[0] > 1.0  # the map extrapolates the slope
 
     def per_metre(prior_mean):
-        settings = ValueSettings(beta=100.0, unswept_prior_mean=prior_mean)
+        settings = ValueSettings(beta=100.0, unswept_prior_mean=prior_mean, mean_term="signed")
         return path_values(posterior, [south, north], swath, settings, swept=swept).mean_objective
 
     extrapolated, prior = per_metre(False), per_metre(True)

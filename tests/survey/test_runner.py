@@ -7,7 +7,7 @@ from bathyplan.survey.runner import settings_fingerprint
 
 def _fingerprints(planner: str, config: RunConfig) -> tuple[str, str, str, str]:
     base = settings_fingerprint("synthetic", planner, config)
-    bo = settings_fingerprint("synthetic", planner, config.replace("bo", mean_term="none"))
+    bo = settings_fingerprint("synthetic", planner, config.replace("bo", mean_term="signed"))
     lines = settings_fingerprint("synthetic", planner, config.replace("lawnmower", overlap=0.3))
     shared = settings_fingerprint("synthetic", planner, config.replace("map", num_inducing=99))
     return base, bo, lines, shared

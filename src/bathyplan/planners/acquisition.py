@@ -31,7 +31,7 @@ class PosteriorModel(Model):
     mean passed through the UCB's mean term (:func:`~bathyplan.planners.value.ucb_mean_term`)."""
 
     def __init__(self, posterior: MapPosterior, jitter: float = 1e-6,
-                 mean_term: str = "signed") -> None:
+                 mean_term: str = "none") -> None:
         super().__init__()
         self._posterior = posterior
         self._jitter = jitter
@@ -74,7 +74,7 @@ class DiscPenalty(torch.nn.Module):
 def optimise_ucb(
     posterior: MapPosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
-    exclude: tuple[float, float, float] | None = None, mean_term: str = "signed",
+    exclude: tuple[float, float, float] | None = None, mean_term: str = "none",
 ) -> tuple[np.ndarray, float]:
     """Maximise UCB (q = 1, analytic) or qUCB (q > 1, Monte Carlo) over a box.
 

@@ -35,9 +35,9 @@ class BOConfig:
             (anomaly 0) in the UCB integrand, not the map's extrapolation, in proportion to the
             share of a cell no beam has reached: unseen seabed is the prior, mean and sigma
             (docs/design.md, "Planners").
-        mean_term: the UCB's mean term in layer 1 and the path value: ``signed`` (the paper's;
-            shallow seabed scores higher, deep seabed lower), ``absolute`` (a pit counts as much
-            as a bank) or ``none`` (sigma alone); docs/design.md, "Planners".
+        mean_term: the UCB's mean term in layer 1 and the path value: ``none`` (the default:
+            sigma alone), ``signed`` (the paper's; shallow seabed scores higher, deep seabed
+            lower) or ``absolute`` (a pit counts as much as a bank); docs/design.md, "Planners".
         coverage_cell: side of the cells of that coverage belief, m; ``value_cell`` must be a
             whole multiple of it. A cell counts as reached when one beam falls in it, so it
             should be wider than the sonar's across-track beam spacing (docs/design.md,
@@ -67,7 +67,7 @@ class BOConfig:
     frontier_to_area_edge: bool = True
     unswept_as_unseen: bool = True
     unswept_prior_mean: bool = True
-    mean_term: str = "signed"
+    mean_term: str = "none"
     coverage_cell: float = 4.0
     border_margin: float = 10.0
     path_margin: float = 20.0

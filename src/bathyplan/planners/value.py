@@ -12,9 +12,10 @@ two headings or two candidates are compared on the same footing.
 Objectives (``[bo] objective``), both in the map's relative units (unseen seabed: sigma = 1; see
 :mod:`bathyplan.map.posterior`):
 
-- ``ucb`` (the paper's): anomaly + sqrt(beta) sigma. Unseen seabed scores about sqrt(beta),
-  surveyed seabed a few units at most. ``[bo] mean_term`` chooses the anomaly's part: signed (the
-  paper's, deep seabed worth less), absolute or none (:func:`ucb_mean_term`).
+- ``ucb`` (the paper's): mean term + sqrt(beta) sigma. Unseen seabed scores about sqrt(beta),
+  surveyed seabed a few units at most. ``[bo] mean_term`` chooses the mean term: none (the
+  default), the signed anomaly (the paper's, deep seabed worth less) or its absolute value
+  (:func:`ucb_mean_term`; why none, docs/design.md, "Planners").
 - ``variance``: the integrated reduction of the posterior variance when the path's own swath is
   observed (closed-form conditioning of the sparse posterior), over every cell within one
   lengthscale of the swath, each counted once: the seabed a path makes known, including what
@@ -94,7 +95,7 @@ class ValueSettings:
     fantasy_step: float = 4.0
     fantasy_across: int = 8
     unswept_prior_mean: bool = True
-    mean_term: str = "signed"
+    mean_term: str = "none"
 
 
 ArrayT = TypeVar("ArrayT", np.ndarray, "torch.Tensor")
