@@ -79,6 +79,18 @@ def test_the_ucb_mean_term_can_count_deep_seabed_like_shallow_or_not_at_all():
     assert abs(objective["none"] - 10.0) < 0.2
 
 
+def test_by_default_deep_and_shallow_seabed_are_worth_the_same():
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    path = DubinsPath([Pose(x0 + 100.0, y0 + 60.0, 0.5), Pose(x0 + 160.0, y0 + 120.0, 0.9)], 10.0)
+    settings = BOConfig()
+    value = {shift: path_values(_Shifted(posterior, shift), [path], SwathModel(FanSwath(-1.0, 1.0)),
+                                ValueSettings(beta=settings.beta, mean_term=settings.mean_term)
+                                ).mean_objective[0]
+             for shift in (-2.0, 2.0)}
+    assert abs(value[-2.0] - value[2.0]) < 1e-9
+
+
 def test_the_acquisitions_model_applies_the_same_mean_term():
     _, posterior = _prior_posterior()
     deep = _Shifted(posterior, 2.0)
