@@ -192,8 +192,9 @@ def _difference(stored: Path, config: RunConfig, planner: str) -> str:
     except (OSError, tomllib.TOMLDecodeError):
         return "its config.toml cannot be read"
     changes = []
+    unread = unread_sections(planner)
     for section, values in config.to_dict().items():
-        if section in unread_sections(planner):
+        if section in unread:
             continue
         before = old.get(section, {})
         for key in sorted(set(values) | set(before)):

@@ -42,8 +42,9 @@ def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfi
     out, see :func:`~bathyplan.registry.unread_sections`). Stored in ``summary.json``;
     campaigns compare it to know whether a finished run was made with the settings asked for
     now."""
+    unread = unread_sections(planner_name)
     sections = {name: values for name, values in config.to_dict().items()
-                if name not in unread_sections(planner_name)}
+                if name not in unread}
     settings = {"scenario": scenario_name, "planner": planner_name, **sections}
     text = json.dumps(settings, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
