@@ -268,3 +268,26 @@ def test_sigint_stops_the_campaign_and_a_resume_loses_and_repeats_nothing(tmp_pa
     assert len(_finished(out)) == 4
     for run, mtime in before.items():
         assert (out / run / "summary.json").stat().st_mtime_ns == mtime
+
+
+def test_report_says_where_the_final_error_is_and_recomputes_it_for_older_runs(tmp_path):
+    out = tmp_path / "camp"
+    argv = _campaign(tmp_path, out)
+    argv[argv.index("lawnmower,myopic")] = "lawnmower"
+    assert main(argv) == 0
+    run = out / "synthetic/lawnmower/seed000"
+    summary = json.loads((run / "summary.json").read_text())
+    recorded = summary.pop("final_error_by_beam_distance")
+    assert sum(b["cells_share"] for b in recorded) == pytest.approx(1.0)
+    (run / "summary.json").write_text(json.dumps(summary))  # as a run made before the field
+    assert main(["report", str(out)]) == 0
+    recomputed = json.loads((run / "final_error_by_beam_distance.json").read_text())
+    assert [b["from_m"] for b in recomputed] == [b["from_m"] for b in recorded]
+    for old, new in zip(recorded, recomputed, strict=True):
+        assert new["cells_share"] == pytest.approx(old["cells_share"])
+        assert new["rmse_m"] == pytest.approx(old["rmse_m"], rel=1e-4)
+    report = (out / "report.md").read_text()
+    assert "Where the final error is" in report
+    row = next(line for line in report.splitlines()
+               if line.startswith("| lawnmower | 2 |") and "%" in line)
+    assert "nan" not in row.lower()

@@ -9,7 +9,14 @@ from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.registry import make_planner
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.mapping import SurveyMapper, read_metrics, scenario_map
+from bathyplan.survey.mapping import (
+    BEAM_DISTANCE_BANDS_M,
+    BeamDistance,
+    GroundTruthEvaluator,
+    SurveyMapper,
+    read_metrics,
+    scenario_map,
+)
 from bathyplan.survey.outputs import write_map_products
 from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import load_scenario
@@ -113,3 +120,26 @@ def test_seabed_never_seen_keeps_the_prior_sigma():
     assert online.prior_std_m >= online.prior.spread  # never narrower than the chart
     inside = online.inducing_points()
     assert ((inside >= [x0, y0]) & (inside <= [x1, y1])).all()
+
+
+def test_error_bands_split_the_cells_and_the_error_and_unseen_seabed_is_worse():
+    scenario = load_scenario("synthetic")
+    x0, y0, _, _ = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(x0, x0 + 60, 5000), rng.uniform(y0, y0 + 60, 5000)  # the SW corner only
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.zeros((5000, 3)))
+    online.train(300)
+    evaluator = GroundTruthEvaluator(scenario, stride=4)
+    distance = BeamDistance(scenario)
+    distance.add(x, y)
+    bands = evaluator.by_beam_distance(online, distance(evaluator.x, evaluator.y))
+    assert [b["from_m"] for b in bands] == list(BEAM_DISTANCE_BANDS_M[:-1])
+    assert bands[-1]["to_m"] is None
+    assert sum(b["cells_share"] for b in bands) == pytest.approx(1.0)
+    assert sum(b["squared_error_share"] for b in bands) == pytest.approx(1.0)
+    assert bands[0]["rmse_m"] < 0.5 * bands[-1]["rmse_m"]
+    assert bands[-1]["cells_share"] > 0.5  # most of the area is far from the corner
+    whole = evaluator(online)["rmse_m"]
+    pooled = np.sqrt(sum(b["cells_share"] * b["rmse_m"] ** 2 for b in bands))
+    assert pooled == pytest.approx(whole, rel=1e-6)

@@ -11,11 +11,16 @@
   error gap (final RMSE minus the lawn-mower's) as a share of RMSE(0); final coverage; and the
   share of plans per outcome; the median planning iteration t_r and the median wall over simulated
   time, whole and onboard. Written to ``report.md`` and ``summary.csv``.
+- Where the final error is: per planner, the final map's cells, share of squared error and RMSE
+  in bands of distance to the nearest beam (``final_error_by_beam_distance`` in each run's
+  summary; for runs made before it was recorded, recomputed once from ``map_final.pt`` and
+  ``beams.npz`` and kept in the run folder as ``final_error_by_beam_distance.json``).
 """
 
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 from collections import Counter
 from pathlib import Path
@@ -28,7 +33,7 @@ import numpy as np
 
 from bathyplan.errors import DataError
 from bathyplan.registry import make_map
-from bathyplan.survey.mapping import read_metrics
+from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
 from bathyplan.survey.outputs import read_plans
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
@@ -43,12 +48,66 @@ def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
         if not (folder / "metrics.csv").is_file():
             continue
         scenario, planner = folder.parent.parent.name, folder.parent.name
+        summary = _read_json(summary_path)
         runs.setdefault((scenario, planner), []).append({
             "seed": folder.name, "metrics": read_metrics(folder / "metrics.csv"),
-            "summary": _read_json(summary_path), "plans": read_plans(folder / "plans.jsonl")})
+            "summary": summary, "plans": read_plans(folder / "plans.jsonl"),
+            "error_bands": error_bands(folder, summary)})
     if not runs:
         raise DataError(f"{root} holds no finished runs with metrics")
     return runs
+
+
+ERROR_BANDS_FILE = "final_error_by_beam_distance.json"
+"""Where the report keeps the error bands it recomputed for a run whose summary lacks them."""
+
+
+def error_bands(folder: Path, summary: dict) -> list[dict] | None:
+    """The run's final error by distance to the beams (see the module docstring); ``None`` for a
+    run without a final map (``--no-map``)."""
+    if "final_error_by_beam_distance" in summary:
+        return summary["final_error_by_beam_distance"]
+    cached = folder / ERROR_BANDS_FILE
+    if cached.is_file():
+        try:
+            return json.loads(cached.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            pass  # recomputed below
+    if not (folder / "map_final.pt").is_file():
+        return None
+    from bathyplan.survey.evaluate import final_error_by_beam_distance
+
+    bands = final_error_by_beam_distance(folder)
+    cached.write_text(json.dumps(bands, indent=1) + "\n")
+    return bands
+
+
+def error_band_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
+    """Markdown rows: per planner, each distance band's mean share of the cells and of the
+    squared error, and its RMSE over the runs (root mean square of the runs' RMSEs)."""
+    edges = list(itertools.pairwise(BEAM_DISTANCE_BANDS_M))
+    names = [f"{lo:g}–{hi:g} m" if np.isfinite(hi) else f"≥ {lo:g} m" for lo, hi in edges]
+    lines = []
+    for (name, planner), group in sorted(runs.items()):
+        bands = [r["error_bands"] for r in group if r["error_bands"]]
+        if name != scenario or not bands:
+            continue
+        cells = []
+        for lo, _ in edges:
+            found = [next((b for b in run if b["from_m"] == lo), None) for run in bands]
+            held = [b for b in found if b is not None]
+            share = np.mean([b["cells_share"] if b else 0.0 for b in found])
+            error = np.mean([b["squared_error_share"] if b else 0.0 for b in found])
+            rmse = np.sqrt(np.mean([b["rmse_m"] ** 2 for b in held])) if held else np.nan
+            cells.append(f"{100 * share:.1f} % / {100 * error:.0f} % / {_number(rmse, 3)}"
+                         if held else "—")
+        lines.append(f"| {planner} | {len(bands)} | " + " | ".join(cells) + " |")
+    if not lines:
+        return []
+    return ["Where the final error is, by distance to the nearest beam (cells / share of the "
+            "squared error / RMSE in m):", "",
+            "| planner | runs | " + " | ".join(names) + " |",
+            "| --- | --- | " + " | ".join("---" for _ in names) + " |", *lines, ""]
 
 
 def _read_json(path: Path) -> dict:
@@ -315,6 +374,7 @@ def write_report(root: Path) -> Path:
                          f"{_number(row['median_realtime_factor'], 3)} | "
                          f"{_number(row['median_onboard_realtime_factor'], 3)} |")
         lines.append("")
+        lines += error_band_table(runs, scenario)
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
               "| planner | component | time |", "| --- | --- | --- |"]
     lines += [f"| {p} | {c} | {t} |" for p, c, t in timing_table(runs)]

@@ -11,7 +11,13 @@ import numpy as np
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError, DataError
 from bathyplan.registry import make_map
-from bathyplan.survey.mapping import METRIC_FIELDS, GroundTruthEvaluator, read_metrics, write_metrics
+from bathyplan.survey.mapping import (
+    METRIC_FIELDS,
+    BeamDistance,
+    GroundTruthEvaluator,
+    read_metrics,
+    write_metrics,
+)
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -87,3 +93,33 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
     out = out or run_dir / f"metrics_stride{stride}.csv"
     write_metrics(np.array(rows), out)
     return out
+
+
+def final_error_by_beam_distance(run_dir: Path, scenario: Scenario | None = None,
+                                 config: RunConfig | None = None) -> list[dict[str, float | None]]:
+    """The final map's error by distance to the beams, from the run's ``map_final.pt`` and
+    ``beams.npz`` (for runs whose summary predates ``final_error_by_beam_distance``).
+
+    Args:
+        scenario, config: the run's, when the caller has them already (else from its
+            ``config.toml``).
+
+    Raises:
+        DataError: the run has no final map or no beams.
+    """
+    if scenario is None or config is None:
+        scenario, config = load_run_scenario(run_dir)
+    final, beams_path = run_dir / "map_final.pt", run_dir / "beams.npz"
+    if not (final.is_file() and beams_path.is_file()):
+        raise DataError(f"{run_dir} has no map_final.pt and beams.npz to evaluate")
+    online_map = make_map(scenario, config)
+    online_map.load(final)
+    try:
+        with np.load(beams_path) as beams:
+            x, y = beams["x"], beams["y"]
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"{beams_path}: not a readable beam file ({exc})") from None
+    distance = BeamDistance(scenario)
+    distance.add(x, y)
+    evaluator = GroundTruthEvaluator(scenario, config.metrics.stride)
+    return evaluator.by_beam_distance(online_map, distance(evaluator.x, evaluator.y))

@@ -19,10 +19,17 @@ Diagnostics of the map's uncertainty, at every checkpoint (docs/design.md, "Map"
   ``NEAR_M`` of a beam and farther than ``FAR_M`` from every beam (NaN where there is no such cell);
 - ``inducing_inside``: share of inducing points inside the area's bounding box;
 - ``lengthscale_m``, ``prior_sigma_m``, ``noise_sigma_m``: the learned hyperparameters in metres.
+
+Where the final map's error is (``summary.json``'s ``final_error_by_beam_distance``): the area's
+cells in bands of distance to the nearest beam (:data:`BEAM_DISTANCE_BANDS_M`), each with its
+share of the cells and of the squared error, its RMSE, its RMS depth sigma and its share within
+2 sigma. Swept seabed (under 1 m) is limited by the map's capacity and the sonar; the farther
+bands are the gaps a planner left, limited by how far the map can interpolate.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -42,6 +49,9 @@ if TYPE_CHECKING:
 
 NEAR_M = 2.0
 FAR_M = 30.0
+BEAM_DISTANCE_BANDS_M = (0.0, 1.0, 5.0, 20.0, math.inf)
+"""Edges of the distance bands (m) of :meth:`GroundTruthEvaluator.by_beam_distance`: on the
+swath (a beam in the cell or the next), narrow gaps, wide gaps, unseen seabed."""
 
 DIAGNOSTIC_FIELDS = ("inducing_inside", "lengthscale_m", "prior_sigma_m", "noise_sigma_m")
 """What :meth:`~bathyplan.map.base.MapModel.diagnostics` may give (NaN where it does not)."""
@@ -145,6 +155,43 @@ class GroundTruthEvaluator:
                 "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
                 "sigma_near_m": near, "sigma_far_m": far, **diagnostics}
 
+    def by_beam_distance(self, online_map: MapModel, distance_to_beams: np.ndarray
+                         ) -> list[dict[str, float | None]]:
+        """The map's error in bands of distance to the nearest beam (see the module docstring).
+
+        Args:
+            distance_to_beams: (n_cells,) per evaluation cell, the distance to the nearest
+                beam, m.
+
+        Returns:
+            One dict per band that holds a cell: ``from_m``, ``to_m`` (``None`` for no upper
+            edge), ``cells_share``, ``squared_error_share``, ``rmse_m``, ``sigma_m`` (RMS of the
+            depth sigma, noise included) and ``within_2sigma``.
+        """
+        distance = np.asarray(distance_to_beams, dtype=np.float64)
+        if distance.shape != self.x.shape:
+            raise ValueError(f"distance_to_beams has shape {distance.shape}, expected "
+                             f"{self.x.shape} (one per evaluation cell)")
+        mean, std = online_map.predict(self.x, self.y)
+        noise = float(online_map.diagnostics().get("noise_sigma_m", np.nan))
+        total_std = np.sqrt(std**2 + noise**2) if math.isfinite(noise) else std
+        squared = (mean - self.truth) ** 2
+        total = float(squared.sum()) or 1.0
+        bands = []
+        for low, high in itertools.pairwise(BEAM_DISTANCE_BANDS_M):
+            inside = (distance >= low) & ((distance < high) | math.isinf(high))
+            if not inside.any():
+                continue
+            bands.append({
+                "from_m": low, "to_m": high if math.isfinite(high) else None,
+                "cells_share": float(inside.mean()),
+                "squared_error_share": float(squared[inside].sum() / total),
+                "rmse_m": float(np.sqrt(squared[inside].mean())),
+                "sigma_m": float(np.sqrt(np.mean(total_std[inside] ** 2))),
+                "within_2sigma": float(np.mean(squared[inside] <= 4.0 * total_std[inside] ** 2)),
+            })
+        return bands
+
 
 @dataclass
 class MetricRow:
@@ -213,6 +260,12 @@ class SurveyMapper:
         """Record the final state, unless the last checkpoint already did."""
         if not self.rows or abs(self.rows[-1].distance_m - distance) > 1e-6:
             self._record(distance, time, self.map.num_data, coverage)
+
+    def error_by_beam_distance(self) -> list[dict[str, float | None]]:
+        """The current map's error by distance to the beams so far
+        (:meth:`GroundTruthEvaluator.by_beam_distance`)."""
+        distance = self.beam_distance(self.evaluate.x, self.evaluate.y)
+        return self.evaluate.by_beam_distance(self.map, distance)
 
     def _record(self, distance: float, time: float, beams: int, coverage: float) -> None:
         scores = self.evaluate(self.map, self.beam_distance(self.evaluate.x, self.evaluate.y))
