@@ -65,12 +65,14 @@ def test_geotiff_has_the_grid_crs_and_the_area_bounds(tmp_path, fast_config, sh2
     assert np.isfinite(mean).all()
 
 
-def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path):
+def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["survey", "--scenario", "synthetic", "--budget", "300", "--out", str(out),
                  "--beams", "16", "--ping-rate", "2", "--no-progress", "--inducing", "32",
                  "--steps-per-second", "1", "--metrics-interval", "100", "--stride", "2"])
     assert code == 0
+    said = capsys.readouterr().out
+    assert "of the area within 1 m of a beam" in said and "(gaps, unseen)" in said, said
     for name in ("metrics.csv", "map.tif", "map.npz", "map.png", "rmse.png", "map_final.pt"):
         assert (out / name).is_file(), name
     metrics = read_metrics(out / "metrics.csv")

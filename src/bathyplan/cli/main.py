@@ -191,7 +191,26 @@ def cmd_survey(args: argparse.Namespace) -> int:
     if "rmse_final_m" in info:
         line += f", RMSE {info['rmse0_m']:.3f} -> {info['rmse_final_m']:.3f} m"
     print(f"{line}, {info['end_reason']}; wrote {args.out}")
+    if info.get("final_error_by_beam_distance"):
+        print(f"bathyplan: {_error_split(info['final_error_by_beam_distance'])}")
     return 0
+
+
+def _error_split(bands: list[dict]) -> str:
+    """One line: the final map's error on the swept seabed against the rest (gaps, unseen)."""
+    swept = next((b for b in bands if b["from_m"] == 0.0), None)
+    rest = [b for b in bands if b["from_m"] > 0.0]
+    parts = []
+    if swept:
+        parts.append(f"{100 * swept['cells_share']:.1f} % of the area within "
+                     f"{swept['to_m']:g} m of a beam, RMSE {swept['rmse_m']:.3f} m")
+    share = sum(b["cells_share"] for b in rest)
+    if share > 0:
+        rmse = (sum(b["cells_share"] * b["rmse_m"] ** 2 for b in rest) / share) ** 0.5
+        error = sum(b["squared_error_share"] for b in rest)
+        parts.append(f"the other {100 * share:.1f} % (gaps, unseen) {rmse:.3f} m, "
+                     f"{100 * error:.0f} % of the squared error")
+    return "final map: " + "; ".join(parts)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
