@@ -13,7 +13,10 @@ fantasised beams both ways: the closed form used by the tree, and the slow way (
 maximised over q by Adam, hyperparameters and inducing points frozen, as a retraining would do),
 and prints the time of each and the largest difference of posterior mean and sigma over the area.
 
-    python benchmarks/bench_planner.py [--plans 20] [--warmup 600]
+With ``--objectives ucb,variance`` the same poses are planned with each path-value objective
+(``[bo] objective``) in turn, and each one's median t_r is printed as a ratio of the first's.
+
+    python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
 """
 
 from __future__ import annotations
@@ -46,6 +49,34 @@ def _spread(values: list[float]) -> str:
             f"mean {np.mean(values):.3f} ± {np.std(values):.3f})")
 
 
+def _table_two(planner, posterior, scenario, plans: int, objective: str) -> float:
+    """Plan ``plans`` times from poses spread over the area (the same poses for every call);
+    print each component's spread and return the median t_r."""
+    rng = np.random.default_rng(1)
+    x0, y0, x1, y1 = scenario.area.bounds
+    parts: dict[str, list[float]] = {"optimise_q_s": [], "condition_q_s": [], "heading_s": [],
+                                     "total_s": []}
+    outcomes = []
+    for k in range(plans):
+        start = Pose(float(rng.uniform(x0 + 20, x1 - 20)), float(rng.uniform(y0 + 20, y1 - 20)),
+                     float(rng.uniform(-math.pi, math.pi)))
+        plan = planner.plan(PlanningContext(start, scenario.area, 0.0, 0.0, math.inf,
+                                            map=posterior, plan_index=k))
+        outcomes.append(plan.record["outcome"])
+        for name in parts:
+            parts[name].append(plan.record["timing"].get(name, 0.0))
+    print(f"Table II on this machine, objective {objective} ({plans} plans, depth 2, q = 3, "
+          f"full trees: {outcomes.count('full tree')}/{plans}):")
+    labels = {"optimise_q_s": "optimise q candidates", "condition_q_s": "condition q maps",
+              "heading_s": "optimise heading", "total_s": "whole iteration t_r"}
+    for name, label in labels.items():
+        print(f"    {label:<24}{_spread(parts[name])}")
+    median = statistics.median(parts["total_s"])
+    print(f"    paper (Jetson Orin): 3.5 + 10.7 + 0.8 = 15 s; median t_r here {median:.2f} s, "
+          f"{15.0 / median:.1f}x faster; target <= 1 s: {'meets' if median <= 1 else 'MISSES'}")
+    return median
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plans", type=int, default=20)
@@ -54,6 +85,9 @@ def main() -> None:
     parser.add_argument("--slow-lr", type=float, default=0.05)
     parser.add_argument("--real-beams", type=int, default=2000)
     parser.add_argument("--device", default="cpu", help="torch device of the map (cpu, cuda)")
+    parser.add_argument("--objectives", default="ucb",
+                        help="path-value objectives to time on the same poses, the first the "
+                             "baseline (e.g. ucb,variance)")
     args = parser.parse_args()
     try:
         MapConfig(device=args.device)  # a device that is not there: one line, before any work
@@ -68,29 +102,17 @@ def main() -> None:
                                      online), config, observers=[mapper])
     posterior = online.snapshot()
     planner = make_planner("nonmyopic", scenario, config)
-
-    rng = np.random.default_rng(1)
-    x0, y0, x1, y1 = scenario.area.bounds
-    parts: dict[str, list[float]] = {"optimise_q_s": [], "condition_q_s": [], "heading_s": [],
-                                     "total_s": []}
-    outcomes = []
-    for k in range(args.plans):
-        start = Pose(float(rng.uniform(x0 + 20, x1 - 20)), float(rng.uniform(y0 + 20, y1 - 20)),
-                     float(rng.uniform(-math.pi, math.pi)))
-        plan = planner.plan(PlanningContext(start, scenario.area, 0.0, 0.0, math.inf,
-                                            map=posterior, plan_index=k))
-        outcomes.append(plan.record["outcome"])
-        for name in parts:
-            parts[name].append(plan.record["timing"].get(name, 0.0))
-    print(f"Table II on this machine ({args.plans} plans, depth 2, q = 3, full trees: "
-          f"{outcomes.count('full tree')}/{args.plans}):")
-    labels = {"optimise_q_s": "optimise q candidates", "condition_q_s": "condition q maps",
-              "heading_s": "optimise heading", "total_s": "whole iteration t_r"}
-    for name, label in labels.items():
-        print(f"    {label:<24}{_spread(parts[name])}")
-    median = statistics.median(parts["total_s"])
-    print(f"    paper (Jetson Orin): 3.5 + 10.7 + 0.8 = 15 s; median t_r here {median:.2f} s, "
-          f"{15.0 / median:.1f}x faster; target <= 1 s: {'meets' if median <= 1 else 'MISSES'}")
+    medians = {}
+    for objective in args.objectives.split(","):
+        try:
+            chosen = make_planner("nonmyopic", scenario, config.replace("bo", objective=objective))
+        except ConfigError as exc:
+            parser.error(str(exc))
+        medians[objective] = _table_two(chosen, posterior, scenario, args.plans, objective)
+    baseline = next(iter(medians))
+    for objective, median in list(medians.items())[1:]:
+        print(f"    objective {objective}: median t_r {median:.2f} s, "
+              f"{median / medians[baseline]:.2f}x the {baseline} objective's")
 
     # Conditioning: closed form against the slow way on the same data. The map's kernel and
     # inducing points, q reset to the prior; data: real beams of the warm-up plus MBES beams
@@ -99,6 +121,8 @@ def main() -> None:
     edge = DubinsPath([Pose(150.0, 350.0, 0.5), Pose(200.0, 420.0, 1.2)], 10.0)
     pts = swath_points(posterior, edge, planner.swath, 4.0, 8)
     fantasy, _ = posterior.predict_standardised(pts[:, 0], pts[:, 1])
+    rng = np.random.default_rng(2)
+    x0, y0, x1, y1 = scenario.area.bounds
     pick = rng.choice(online.num_data, size=args.real_beams, replace=False)
     real_xy = online._x[pick] * online.scale + online.origin
     real_z = (online._z[pick] - online.output_mean) / online.output_scale
