@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -77,7 +78,11 @@ def error_bands(folder: Path, summary: dict) -> list[dict] | None:
         return None
     from bathyplan.survey.evaluate import final_error_by_beam_distance
 
-    bands = final_error_by_beam_distance(folder)
+    try:
+        bands = final_error_by_beam_distance(folder)
+    except DataError as exc:  # left out of the table, whose "runs" column then says so
+        print(f"bathyplan: {folder}: no final error by beam distance ({exc})", file=sys.stderr)
+        return None
     cached.write_text(json.dumps(bands, indent=1) + "\n")
     return bands
 

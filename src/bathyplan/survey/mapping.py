@@ -143,8 +143,7 @@ class GroundTruthEvaluator:
         mean, std = online_map.predict(self.x, self.y)
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
-        noise = diagnostics["noise_sigma_m"]
-        total_std = np.sqrt(std**2 + noise**2) if math.isfinite(noise) else std
+        total_std = _depth_sigma(std, diagnostics["noise_sigma_m"])
         error = mean - self.truth
         near = far = np.nan
         if distance_to_beams is not None:
@@ -173,8 +172,7 @@ class GroundTruthEvaluator:
             raise ValueError(f"distance_to_beams has shape {distance.shape}, expected "
                              f"{self.x.shape} (one per evaluation cell)")
         mean, std = online_map.predict(self.x, self.y)
-        noise = float(online_map.diagnostics().get("noise_sigma_m", np.nan))
-        total_std = np.sqrt(std**2 + noise**2) if math.isfinite(noise) else std
+        total_std = _depth_sigma(std, float(online_map.diagnostics().get("noise_sigma_m", np.nan)))
         squared = (mean - self.truth) ** 2
         total = float(squared.sum()) or 1.0
         bands = []
@@ -191,6 +189,11 @@ class GroundTruthEvaluator:
                 "within_2sigma": float(np.mean(squared[inside] <= 4.0 * total_std[inside] ** 2)),
             })
         return bands
+
+
+def _depth_sigma(latent_std: np.ndarray, noise_std: float) -> np.ndarray:
+    """A cell's depth sigma: the latent sigma with the likelihood's noise (when the map has one)."""
+    return np.sqrt(latent_std**2 + noise_std**2) if math.isfinite(noise_std) else latent_std
 
 
 @dataclass
