@@ -1,4 +1,6 @@
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ from bathyplan.survey.outputs import write_map_products
 from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import load_scenario
 
+GAP_RELIEF = Path(__file__).resolve().parents[2] / "examples" / "gap_relief.py"
 SMALL_MAP = MapConfig(num_inducing=64, minibatch=256, steps_per_second=1.0, learning_rate=0.03)
 
 
@@ -87,6 +90,12 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     coarse = read_metrics(out / "metrics_stride8.csv")
     assert len(coarse["rmse_m"]) == 4
     np.testing.assert_allclose(coarse["rmse_m"], metrics["rmse_m"], rtol=0.2)
+    # The gap-relief example reads the same folder: gaps beside the first lines, three terciles.
+    spec = importlib.util.spec_from_file_location("gap_relief", GAP_RELIEF)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    share, terciles = example.gap_relief(out, radius=15.0, near=2.0, far=30.0)
+    assert 0.0 < share < 1.0 and len(terciles) == 3 and all(np.isfinite(terciles))
 
 
 def test_sigma_tells_surveyed_from_unsurveyed_seabed_after_a_third_of_the_lines(fast_config):
