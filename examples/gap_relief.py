@@ -5,8 +5,9 @@
 For each finished run with a map (``map.npz``, ``beams.npz``), the cells between ``--near`` and
 ``--far`` metres from every beam are the gaps. Each gap cell is given the relief the map has
 seen around it: the slope of the final map's mean, averaged over the swept cells (cells holding
-a beam) within ``--radius`` metres (gap cells with none are left out). The gap cells are split into terciles of that relief, and
-the RMSE of each tercile against the ground truth is printed, lowest relief first.
+a beam) within ``--radius`` metres (gap cells with none are left out). The gap cells are split
+into terciles of that relief, and the RMSE of each tercile against the ground truth is printed,
+lowest relief first.
 """
 
 from __future__ import annotations
