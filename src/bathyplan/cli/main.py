@@ -93,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="report.md, figures and summary.csv of a campaign")
     report.add_argument("campaign_dir", type=Path)
 
+    archive = sub.add_parser("archive", help="a campaign's light copy (summaries, metrics, plans): "
+                                             "for sharing, committing or resuming")
+    archive.add_argument("campaign_dir", type=Path)
+    archive.add_argument("dest", type=Path, help="the archive folder (created or updated)")
+
     export = sub.add_parser("export", help="a run's paths as GeoJSON, a QGroundControl mission "
                                            "or CSV, in WGS84")
     export.add_argument("run_dir", type=Path)
@@ -252,6 +257,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_archive(args: argparse.Namespace) -> int:
+    from bathyplan.experiments.archive import archive_campaign
+
+    copied, kept = archive_campaign(args.campaign_dir, args.dest)
+    print(f"bathyplan: archived {copied} run(s) into {args.dest}"
+          + (f" ({kept} already there)" if kept else ""))
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from bathyplan.survey.export import export_run
 
@@ -281,7 +295,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate,
-                "campaign": cmd_campaign, "report": cmd_report, "export": cmd_export,
+                "campaign": cmd_campaign, "report": cmd_report, "archive": cmd_archive,
+                "export": cmd_export,
                 "animate": cmd_animate}
     try:
         return commands[args.command](args)

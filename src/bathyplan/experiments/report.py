@@ -33,6 +33,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bathyplan.errors import DataError
+from bathyplan.experiments.archive import figure4_moments, nearest_checkpoints
 from bathyplan.registry import make_map
 from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
 from bathyplan.survey.outputs import read_plans
@@ -272,7 +273,7 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
         return False
     world, config = load_run_scenario(folders[1])
     length = json.loads((folders[1] / "summary.json").read_text())["distance_m"]
-    moments = [length / 3, 2 * length / 3, length]
+    moments = figure4_moments(length)
     rows, cols = map_window(world)
     extent = window_extent(world, rows, cols)
     truth = world.bathymetry.elevation[rows, cols]
@@ -282,14 +283,11 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
     for index, folder in enumerate(folders):
         row, sigma_row = 2 * index, 2 * index + 1
         online = make_map(world, config)
-        checkpoints = sorted((float(p.stem[4:-1]), p) for p in (folder / "checkpoints").glob(
-            "map_*m.pt"))
         track = np.loadtxt(folder / "trajectory_true.csv", delimiter=",", skiprows=1, ndmin=2)
         axes[row, 0].imshow(truth, origin="lower", extent=extent, vmin=vmin, vmax=vmax)
         axes[row, 0].set_title("ground truth", fontsize=9)
         axes[sigma_row, 0].axis("off")
-        for k, moment in enumerate(moments, start=1):
-            distance, checkpoint = min(checkpoints, key=lambda c: abs(c[0] - moment))
+        for k, (distance, checkpoint) in enumerate(nearest_checkpoints(folder, moments), start=1):
             online.load(checkpoint)
             mean, std = predict_window(online, world)
             sigma_max = sigma_max or float(np.nanpercentile(std, 99))
