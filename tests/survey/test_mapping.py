@@ -16,8 +16,10 @@ from bathyplan.survey.mapping import (
     BeamDistance,
     GroundTruthEvaluator,
     SurveyMapper,
+    depth_sigma,
     read_metrics,
     scenario_map,
+    slope_floor,
 )
 from bathyplan.survey.outputs import write_map_products
 from bathyplan.survey.settings import MetricsConfig
@@ -144,7 +146,7 @@ def test_error_bands_split_the_cells_and_the_error_and_unseen_seabed_is_worse():
     evaluator = GroundTruthEvaluator(scenario, stride=4)
     distance = BeamDistance(scenario)
     distance.add(x, y)
-    bands = evaluator.by_beam_distance(online, distance(evaluator.x, evaluator.y))
+    bands = evaluator.by_beam_distance(online, distance)
     assert [b["from_m"] for b in bands] == list(BEAM_DISTANCE_BANDS_M[:-1])
     assert bands[-1]["to_m"] is None
     assert sum(b["cells_share"] for b in bands) == pytest.approx(1.0)
@@ -154,3 +156,50 @@ def test_error_bands_split_the_cells_and_the_error_and_unseen_seabed_is_worse():
     whole = evaluator(online)["rmse_m"]
     pooled = np.sqrt(sum(b["cells_share"] * b["rmse_m"] ** 2 for b in bands))
     assert pooled == pytest.approx(whole, rel=1e-6)
+
+
+def _ridge(slope=0.05):
+    """A 160 x 100 m seabed rising eastwards at ``slope`` (3 degrees for 0.05) to a crest at
+    x = 90 m, flat to x = 120 m, then falling into a basin: its mean depth lies below the upper
+    slope and the crest, so a map that has seen only the western slope returns beside it to
+    depths the seabed does not go back to."""
+    from bathyplan.world.area import SurveyArea
+    from bathyplan.world.bathymetry import Bathymetry
+    from bathyplan.world.scenarios import Scenario, default_start
+
+    xs = np.arange(180) + 0.5
+    crest = -30.0 + slope * 80.0
+    profile = np.where(xs < 90, -30.0 + slope * (xs - 10.0), crest)
+    profile = np.where(xs > 120, np.maximum(crest - 0.25 * (xs - 120.0), -31.0), profile)
+    elevation = np.tile(profile, (120, 1))
+    area = SurveyArea.rectangle(10.0, 170.0, 10.0, 110.0)
+    return Scenario("ridge", Bathymetry(elevation, 1.0), area, default_start(area), "test")
+
+
+def test_the_slope_floor_widens_sigma_beside_a_strip_of_sloping_seabed():
+    scenario = _ridge()
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(2)
+    x, y = rng.uniform(10, 50, 6000), rng.uniform(10, 110, 6000)  # a western strip only
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.zeros((6000, 3)))
+    online.train(400)
+    beams = BeamDistance(scenario)
+    beams.add(x, y)
+    evaluator = GroundTruthEvaluator(scenario, stride=2)
+    distance = beams(evaluator.x, evaluator.y)
+    _, depth, latent = depth_sigma(online, evaluator.x, evaluator.y, beams)
+    _, plain, _ = depth_sigma(online, evaluator.x, evaluator.y)
+    noise, prior = online.noise_std_m, online.prior_std_m
+    assert np.all(depth >= plain - 1e-9)
+    assert np.all(depth <= np.maximum(plain, np.hypot(prior, noise)) + 1e-9)
+    on_strip = distance == 0
+    np.testing.assert_allclose(depth[on_strip], plain[on_strip])
+    floor = slope_floor(online, *beams.nearest(evaluator.x, evaluator.y))
+    beside = (distance > 5) & (distance < 40)
+    # The floor is the slope the map sees at the strip's edge (the seabed's 0.05) times the
+    # distance; where the map's own sigma is smaller, it sets the depth sigma.
+    np.testing.assert_allclose(np.median(floor[beside] / distance[beside]), 0.05, rtol=0.3)
+    raised = beside & (np.minimum(floor, prior) > latent)
+    assert raised.any()
+    np.testing.assert_allclose(depth[raised], np.hypot(np.minimum(floor, prior)[raised], noise),
+                               rtol=1e-6)

@@ -66,8 +66,11 @@ def checkpoint_files(run_dir: Path) -> list[tuple[float, Path]]:
 def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | None = None) -> Path:
     """Recompute RMSE(d) and the map diagnostics from the checkpoints at another stride.
 
-    Coverage, beam counts and the near/far sigmas are copied from the run's ``metrics.csv`` (they
-    depend on where the beams were, which checkpoints do not hold). Returns the path of the CSV written.
+    The beams of each checkpoint are the first ``beams`` (its ``metrics.csv`` count) of the run's
+    ``beams.npz``, in the order they were recorded: they give the near/far sigmas and the depth
+    sigma's slope floor. Without ``beams.npz`` the near/far sigmas are copied from
+    ``metrics.csv`` and the depth sigma has no floor. Coverage and beam counts are copied.
+    Returns the path of the CSV written.
     """
     if stride < 1 or every < 1:
         raise ConfigError("--stride and --every must be positive")
@@ -76,16 +79,21 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
     original = read_metrics(run_dir / "metrics.csv")
     evaluator = GroundTruthEvaluator(scenario, stride)
     online_map = make_map(scenario, config)
+    beam_xy = _beam_positions(run_dir) if (run_dir / "beams.npz").is_file() else None
     rows = []
     for distance, path in checkpoints[::every]:
         online_map.load(path)
-        scores = evaluator(online_map)
+        k = int(np.argmin(np.abs(original["distance_m"] - distance)))
+        beams = None
+        if beam_xy is not None and original["beams"][k] > 0:
+            beams = BeamDistance(scenario)
+            beams.add(*beam_xy[:, :int(original["beams"][k])])
+        scores = evaluator(online_map, beams)
         if distance == 0.0 and online_map.first_beams_mean is not None:
             scores["rmse_m"] = evaluator.reference_rmse(online_map.first_beams_mean)
-        k = int(np.argmin(np.abs(original["distance_m"] - distance)))
-        # The near/far sigmas need the beams' positions at that moment: copied, like coverage.
-        scores["sigma_near_m"] = original.get("sigma_near_m", np.full(k + 1, np.nan))[k]
-        scores["sigma_far_m"] = original.get("sigma_far_m", np.full(k + 1, np.nan))[k]
+        if beams is None:
+            scores["sigma_near_m"] = original.get("sigma_near_m", np.full(k + 1, np.nan))[k]
+            scores["sigma_far_m"] = original.get("sigma_far_m", np.full(k + 1, np.nan))[k]
         values = {"distance_m": distance, "time_s": original["time_s"][k],
                   "beams": original["beams"][k], "coverage": original["coverage"][k],
                   "train_steps": online_map.steps, **scores}
@@ -93,6 +101,16 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
     out = out or run_dir / f"metrics_stride{stride}.csv"
     write_metrics(np.array(rows), out)
     return out
+
+
+def _beam_positions(run_dir: Path) -> np.ndarray:
+    """(2, n) local x and y of the run's beams, in the order they were recorded."""
+    path = run_dir / "beams.npz"
+    try:
+        with np.load(path) as beams:
+            return np.stack([beams["x"], beams["y"]]).astype(np.float64)
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable beam file ({exc})") from None
 
 
 def final_error_by_beam_distance(run_dir: Path, scenario: Scenario | None = None,
@@ -114,12 +132,7 @@ def final_error_by_beam_distance(run_dir: Path, scenario: Scenario | None = None
         raise DataError(f"{run_dir} has no map_final.pt and beams.npz to evaluate")
     online_map = make_map(scenario, config)
     online_map.load(final)
-    try:
-        with np.load(beams_path) as beams:
-            x, y = beams["x"], beams["y"]
-    except (OSError, KeyError, ValueError) as exc:
-        raise DataError(f"{beams_path}: not a readable beam file ({exc})") from None
     distance = BeamDistance(scenario)
-    distance.add(x, y)
+    distance.add(*_beam_positions(run_dir))
     evaluator = GroundTruthEvaluator(scenario, config.metrics.stride)
-    return evaluator.by_beam_distance(online_map, distance(evaluator.x, evaluator.y))
+    return evaluator.by_beam_distance(online_map, distance)

@@ -12,13 +12,20 @@ better than that.
 
 Diagnostics of the map's uncertainty, at every checkpoint (docs/design.md, "Map"):
 
-- ``within_2sigma``: share of area cells with ``|mean - truth| <= 2 sigma``, sigma including the
-  likelihood's noise (the depth uncertainty of a cell, what the GeoTIFF's sigma band holds);
-  95 % for a calibrated Gaussian map;
+- ``within_2sigma``: share of area cells with ``|mean - truth| <= 2 sigma``, sigma the depth
+  sigma of :func:`depth_sigma` (the likelihood's noise included, and the slope floor beside the
+  data; what the GeoTIFF's sigma band holds); 95 % for a calibrated Gaussian map;
 - ``sigma_near_m`` / ``sigma_far_m``: median latent sigma (what planners steer by) in cells within
   ``NEAR_M`` of a beam and farther than ``FAR_M`` from every beam (NaN where there is no such cell);
 - ``inducing_inside``: share of inducing points inside the area's bounding box;
 - ``lengthscale_m``, ``prior_sigma_m``, ``noise_sigma_m``: the learned hyperparameters in metres.
+
+The slope floor (:func:`slope_floor`, docs/design.md, "Map"): beside the seabed it has seen, the
+map's mean returns to the chart's centre within a lengthscale, while a seabed that keeps the
+slope seen at the edge of the data is off by that slope times the distance. A cell's depth sigma
+uses the larger of the map's latent sigma and that product (never more than the prior sigma):
+the uncertainty a stationary kernel leaves out where the seabed has a trend. Planners and the
+near/far sigmas use the latent sigma alone.
 
 Where the final map's error is (``summary.json``'s ``final_error_by_beam_distance``): the area's
 cells in bands of distance to the nearest beam (:data:`BEAM_DISTANCE_BANDS_M`), each with its
@@ -92,6 +99,7 @@ class BeamDistance:
         self.shape = (int(np.ceil((y1 - y0 + 2 * FAR_M) / self.cell)),
                       int(np.ceil((x1 - x0 + 2 * FAR_M) / self.cell)))
         self.hit = np.zeros(self.shape, bool)
+        self._transform: tuple[np.ndarray, np.ndarray] | None = None
 
     def add(self, x: np.ndarray, y: np.ndarray) -> None:
         """Mark the cells holding beams at local (x, y)."""
@@ -99,15 +107,70 @@ class BeamDistance:
         row = np.floor((np.asarray(y) - self.y0) / self.cell).astype(np.int64)
         ok = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
         self.hit[row[ok], col[ok]] = True
+        self._transform = None
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Distance (m) from each local point to the nearest beam cell (inf before any beam)."""
+        return self.nearest(x, y)[0]
+
+    def nearest(self, x: np.ndarray, y: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Distance (m) from each local point to the nearest beam cell, and that cell's centre
+        (x, y); inf and NaN before any beam. Each the shape of ``x``."""
         if not self.hit.any():
-            return np.full(np.shape(x), np.inf)
-        distance = distance_transform_edt(~self.hit, sampling=self.cell)
+            return (np.full(np.shape(x), np.inf), np.full(np.shape(x), np.nan),
+                    np.full(np.shape(x), np.nan))
+        if self._transform is None:
+            self._transform = distance_transform_edt(~self.hit, sampling=self.cell,
+                                                     return_indices=True)
+        distance, (rows, cols) = self._transform
         col = np.clip(((np.asarray(x) - self.x0) / self.cell).astype(np.int64), 0, self.shape[1] - 1)
         row = np.clip(((np.asarray(y) - self.y0) / self.cell).astype(np.int64), 0, self.shape[0] - 1)
-        return distance[row, col]
+        near_x = self.x0 + (cols[row, col] + 0.5) * self.cell
+        near_y = self.y0 + (rows[row, col] + 0.5) * self.cell
+        return distance[row, col], near_x, near_y
+
+
+def slope_floor(online_map: MapModel, distance: np.ndarray, near_x: np.ndarray,
+                near_y: np.ndarray, step: float = 1.0) -> np.ndarray:
+    """The slope of the map's mean at each point's nearest beam (m/m, central differences of
+    ``step`` m) times the distance to it (m): how far the point would be from the mean if the
+    seabed kept the slope seen at the edge of the data. Zero on the beams, NaN before any.
+
+    Args:
+        distance, near_x, near_y: from :meth:`BeamDistance.nearest`, any matching shape.
+    """
+    distance = np.asarray(distance, dtype=np.float64)
+    floor = np.where(np.isfinite(distance), 0.0, np.nan)
+    beside = np.isfinite(distance) & (distance > 0)
+    if not beside.any():
+        return floor
+    nearest = np.column_stack([np.asarray(near_x)[beside], np.asarray(near_y)[beside]])
+    points, owner = np.unique(nearest, axis=0, return_inverse=True)
+    offsets = np.array([[step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
+    probes = (points[None, :, :] + offsets[:, None, :]).reshape(-1, 2)
+    mean, _ = online_map.predict(probes[:, 0], probes[:, 1])
+    mean = mean.reshape(4, -1)
+    slope = np.hypot(mean[0] - mean[1], mean[2] - mean[3]) / (2.0 * step)
+    floor[beside] = slope[owner.ravel()] * distance[beside]
+    return floor
+
+
+def depth_sigma(online_map: MapModel, x: np.ndarray, y: np.ndarray,
+                beams: BeamDistance | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The map's mean, depth sigma and latent sigma at local points (each the shape of ``x``).
+
+    The depth sigma is the latent sigma, raised to the slope floor (:func:`slope_floor`, at most
+    the prior sigma) when ``beams`` are given, with the likelihood's noise added.
+    """
+    mean, latent = online_map.predict(x, y)
+    diagnostics = online_map.diagnostics()
+    sigma = latent
+    if beams is not None and beams.hit.any():
+        floor = slope_floor(online_map, *beams.nearest(x, y))
+        prior = float(diagnostics.get("prior_sigma_m", np.inf))
+        sigma = np.maximum(latent, np.minimum(np.nan_to_num(floor), prior))
+    return mean, _depth_sigma(sigma, float(diagnostics.get("noise_sigma_m", np.nan))), latent
 
 
 class GroundTruthEvaluator:
@@ -132,21 +195,21 @@ class GroundTruthEvaluator:
         """RMSE of the constant map at ``constant`` m (the paper's prior map)."""
         return float(np.sqrt(np.mean((constant - self.truth) ** 2)))
 
-    def __call__(self, online_map: MapModel, distance_to_beams: np.ndarray | None = None
+    def __call__(self, online_map: MapModel, beams: BeamDistance | None = None
                  ) -> dict[str, float]:
         """RMSE and the uncertainty diagnostics (see the module docstring).
 
         Args:
-            distance_to_beams: per evaluation cell, the distance to the nearest beam (m); without
-                it the near/far sigmas are NaN.
+            beams: where the beams so far are; without them the near/far sigmas are NaN and the
+                depth sigma has no slope floor.
         """
-        mean, std = online_map.predict(self.x, self.y)
+        mean, total_std, std = depth_sigma(online_map, self.x, self.y, beams)
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
-        total_std = _depth_sigma(std, diagnostics["noise_sigma_m"])
         error = mean - self.truth
         near = far = np.nan
-        if distance_to_beams is not None:
+        if beams is not None:
+            distance_to_beams = beams(self.x, self.y)
             close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
             near = float(np.median(std[close])) if close.any() else np.nan
             far = float(np.median(std[distant])) if distant.any() else np.nan
@@ -154,25 +217,20 @@ class GroundTruthEvaluator:
                 "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
                 "sigma_near_m": near, "sigma_far_m": far, **diagnostics}
 
-    def by_beam_distance(self, online_map: MapModel, distance_to_beams: np.ndarray
+    def by_beam_distance(self, online_map: MapModel, beams: BeamDistance
                          ) -> list[dict[str, float | None]]:
         """The map's error in bands of distance to the nearest beam (see the module docstring).
 
         Args:
-            distance_to_beams: (n_cells,) per evaluation cell, the distance to the nearest
-                beam, m.
+            beams: where the beams are.
 
         Returns:
             One dict per band that holds a cell: ``from_m``, ``to_m`` (``None`` for no upper
             edge), ``cells_share``, ``squared_error_share``, ``rmse_m``, ``sigma_m`` (RMS of the
             depth sigma, noise included) and ``within_2sigma``.
         """
-        distance = np.asarray(distance_to_beams, dtype=np.float64)
-        if distance.shape != self.x.shape:
-            raise ValueError(f"distance_to_beams has shape {distance.shape}, expected "
-                             f"{self.x.shape} (one per evaluation cell)")
-        mean, std = online_map.predict(self.x, self.y)
-        total_std = _depth_sigma(std, float(online_map.diagnostics().get("noise_sigma_m", np.nan)))
+        distance = beams(self.x, self.y)
+        mean, total_std, _ = depth_sigma(online_map, self.x, self.y, beams)
         squared = (mean - self.truth) ** 2
         total = float(squared.sum()) or 1.0
         bands = []
@@ -267,11 +325,10 @@ class SurveyMapper:
     def error_by_beam_distance(self) -> list[dict[str, float | None]]:
         """The current map's error by distance to the beams so far
         (:meth:`GroundTruthEvaluator.by_beam_distance`)."""
-        distance = self.beam_distance(self.evaluate.x, self.evaluate.y)
-        return self.evaluate.by_beam_distance(self.map, distance)
+        return self.evaluate.by_beam_distance(self.map, self.beam_distance)
 
     def _record(self, distance: float, time: float, beams: int, coverage: float) -> None:
-        scores = self.evaluate(self.map, self.beam_distance(self.evaluate.x, self.evaluate.y))
+        scores = self.evaluate(self.map, self.beam_distance)
         if not self.rows and self.map.first_beams_mean is not None:
             scores["rmse_m"] = self.evaluate.reference_rmse(self.map.first_beams_mean)
         self.rows.append(MetricRow(distance_m=distance, time_s=time, beams=beams,

@@ -22,6 +22,7 @@ import numpy as np
 from bathyplan.config import write_toml
 from bathyplan.errors import DataError
 from bathyplan.survey.loop import SurveyResult
+from bathyplan.survey.mapping import BeamDistance, depth_sigma
 from bathyplan.world.scenarios import Scenario
 
 
@@ -212,8 +213,10 @@ def window_extent(scenario: Scenario, rows: slice, cols: slice) -> list[float]:
     return [cols.start * c, cols.stop * c, rows.start * c, rows.stop * c]
 
 
-def predict_window(online_map, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Posterior mean and sigma on the ground-truth cells of the area's bounding box.
+def predict_window(online_map, scenario: Scenario, beams: BeamDistance | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and depth sigma (:func:`~bathyplan.survey.mapping.depth_sigma`: with the
+    slope floor when ``beams`` are given) on the ground-truth cells of the area's bounding box.
 
     Returns:
         (mean, std), each (rows, cols) with row 0 at the south, NaN outside the area.
@@ -221,19 +224,21 @@ def predict_window(online_map, scenario: Scenario) -> tuple[np.ndarray, np.ndarr
     rows, cols = map_window(scenario)
     xs, ys = scenario.bathymetry.cell_centres()
     xx, yy = np.meshgrid(xs[cols], ys[rows])
-    mean, std = online_map.predict(xx, yy, include_noise=True)
+    mean, std, _ = depth_sigma(online_map, xx, yy, beams)
     outside = ~scenario.area.contains(xx, yy)
     mean[outside] = np.nan
     std[outside] = np.nan
     return mean, std
 
 
-def write_map_products(online_map, scenario: Scenario, out: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Write the final map as a two-band GeoTIFF (mean, sigma) in the grid's CRS and as .npz."""
+def write_map_products(online_map, scenario: Scenario, out: Path,
+                       beams: BeamDistance | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Write the final map as a two-band GeoTIFF (mean, depth sigma) in the grid's CRS and as
+    .npz (``beams``: where the beams are, for the sigma's slope floor)."""
     import rasterio
     from rasterio.transform import from_origin
 
-    mean, std = predict_window(online_map, scenario)
+    mean, std = predict_window(online_map, scenario, beams)
     rows, cols = map_window(scenario)
     bathy = scenario.bathymetry
     c = bathy.cell_size

@@ -121,7 +121,7 @@ def run_to_folder(
         mapper.finish(result.distance, result.duration, result.coverage)
         write_metrics(mapper.table(), out / "metrics.csv")
         mapper.map.save(out / "map_final.pt")
-        mean, std = write_map_products(mapper.map, scenario, out)
+        mean, std = write_map_products(mapper.map, scenario, out, mapper.beam_distance)
         rows = mapper.rows
         extra |= {
             "rmse0_m": round(rows[0].rmse_m, 6), "rmse_final_m": round(rows[-1].rmse_m, 6),
