@@ -260,7 +260,8 @@ def figure3(runs: dict[tuple[str, str], list[dict]], scenario: str, path: Path) 
 
 def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
     """Time-lapse of map mean, its sigma and the path, ``planner`` against the lawn-mower
-    (seed 0): for each, a row of means and a row of sigmas (depth sigma, one colour scale).
+    (seed 0): for each, a row of means and a row of sigmas (depth sigma, one colour scale;
+    without the slope floor, which needs the beams, so that an archive draws the same figure).
 
     Returns False when the runs or their checkpoints are missing.
     """
