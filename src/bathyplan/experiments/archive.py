@@ -21,7 +21,7 @@ import shutil
 from pathlib import Path
 
 from bathyplan.errors import ConfigError, DataError
-from bathyplan.experiments.campaign import MARKER
+from bathyplan.experiments.campaign import MARKER, claim_folder
 
 RUN_FILES = ("config.toml", "metrics.csv", "plans.jsonl", "summary.json")
 """What every archived run keeps (``summary.json`` is copied last: it marks the run finished)."""
@@ -60,15 +60,7 @@ def archive_campaign(root: Path, dest: Path) -> tuple[int, int]:
         raise DataError(f"{root} is not a campaign folder (no {MARKER})")
     if dest == root or root in dest.parents:
         raise ConfigError(f"the archive {dest} must lie outside the campaign {root}")
-    if dest.exists() and not dest.is_dir():
-        raise ConfigError(f"the archive {dest} exists and is not a folder")
-    if dest.is_dir() and any(dest.iterdir()) and not (dest / MARKER).is_file():
-        raise ConfigError(f"the archive {dest} is not empty and is not a campaign folder")
-    try:
-        dest.mkdir(parents=True, exist_ok=True)
-        (dest / MARKER).write_text("bathyplan campaign folder (archive)\n")
-    except OSError as exc:
-        raise ConfigError(f"cannot create the archive {dest}: {exc.strerror or exc}") from None
+    claim_folder(dest, "the archive")
     copied = kept = 0
     for summary in sorted(root.glob("*/*/seed*/summary.json")):
         folder = summary.parent

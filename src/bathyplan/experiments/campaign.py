@@ -147,23 +147,34 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="die-with-parent").start()
 
 
-def prepare_folder(root: Path) -> None:
-    """Create or reopen a campaign folder and delete the leftovers of its killed runs.
+def claim_folder(root: Path, label: str = "campaign --out") -> None:
+    """Create or reopen a folder marked as a campaign folder (a campaign's or an archive's).
+
+    Args:
+        label: how messages name the folder.
 
     Raises:
-        ConfigError: ``root`` is a file, cannot be created, or is a non-empty folder that no
-            campaign created.
+        ConfigError: ``root`` is a file, cannot be created, or is a non-empty folder that is not
+            marked.
     """
     if root.exists() and not root.is_dir():
-        raise ConfigError(f"campaign --out {root} exists and is not a folder")
+        raise ConfigError(f"{label} {root} exists and is not a folder")
     if root.is_dir() and any(root.iterdir()) and not (root / MARKER).is_file():
-        raise ConfigError(f"campaign --out {root} is not empty and is not a campaign folder")
+        raise ConfigError(f"{label} {root} is not empty and is not a campaign folder")
     try:
         root.mkdir(parents=True, exist_ok=True)
         (root / MARKER).write_text("bathyplan campaign folder\n")
     except OSError as exc:
-        raise ConfigError(f"cannot create the campaign folder {root}: "
-                          f"{exc.strerror or exc}") from None
+        raise ConfigError(f"cannot create {label} {root}: {exc.strerror or exc}") from None
+
+
+def prepare_folder(root: Path) -> None:
+    """Create or reopen a campaign folder and delete the leftovers of its killed runs.
+
+    Raises:
+        ConfigError: see :func:`claim_folder`.
+    """
+    claim_folder(root)
     shutil.rmtree(root / INCOMPLETE, ignore_errors=True)  # leftovers of killed runs
     for record in (root / "failed").glob("*.json"):  # failures are retried
         record.unlink()

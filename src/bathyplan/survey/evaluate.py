@@ -80,14 +80,17 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
     evaluator = GroundTruthEvaluator(scenario, stride)
     online_map = make_map(scenario, config)
     beam_xy = _beam_positions(run_dir) if (run_dir / "beams.npz").is_file() else None
+    seen = BeamDistance(scenario)
+    added = 0  # checkpoints come in order: each adds the beams recorded since the last
     rows = []
     for distance, path in checkpoints[::every]:
         online_map.load(path)
         k = int(np.argmin(np.abs(original["distance_m"] - distance)))
         beams = None
         if beam_xy is not None and original["beams"][k] > 0:
-            beams = BeamDistance(scenario)
-            beams.add(*beam_xy[:, :int(original["beams"][k])])
+            count = int(original["beams"][k])
+            seen.add(*beam_xy[:, added:count])
+            added, beams = max(added, count), seen
         scores = evaluator(online_map, beams)
         if distance == 0.0 and online_map.first_beams_mean is not None:
             scores["rmse_m"] = evaluator.reference_rmse(online_map.first_beams_mean)
