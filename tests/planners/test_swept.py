@@ -99,3 +99,55 @@ def test_with_the_prior_mean_unseen_seabed_is_worth_the_same_whatever_the_map_ex
     # sigma, which may exceed the prior's a little far from the beams).
     assert prior.min() >= 10.0 - 1e-9
     assert abs(prior[1] - prior[0]) < 0.7 * (extrapolated[1] - extrapolated[0])
+
+
+class _PlanePosterior:
+    """A map whose relative mean rises by ``slope`` prior sigmas per metre eastwards, with
+    relative sigma ``sigma`` everywhere (only what the slope ceiling reads)."""
+
+    lengthscale, scale = 20.0, 1.0  # 20 m
+
+    def __init__(self, slope: float, sigma: float = 0.1) -> None:
+        self.slope, self.sigma = slope, sigma
+
+    def predict_relative(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=np.float64)
+        return self.slope * x, np.full(x.shape, self.sigma)
+
+
+def test_the_slope_ceiling_values_a_gap_by_the_slope_beside_it_times_its_distance():
+    area = SurveyArea.rectangle(0.0, 80.0, 0.0, 80.0)
+    swept = SweptCells.for_area(area, 4.0)
+    assert np.all(swept.with_slope_ceiling(_PlanePosterior(0.02)).ceiling == 1.0)  # no beam yet
+    xs, ys = np.meshgrid(np.arange(0.5, 20.0, 1.0), np.arange(0.5, 80.0, 1.0))
+    swept.add(xs.ravel(), ys.ravel())  # a strip 20 m wide along the west edge
+    steep = swept.with_slope_ceiling(_PlanePosterior(0.02))
+    at = np.array([22.0, 30.0, 78.0]), np.full(3, 40.0)
+    # The nearest beam cell's centre is at x = 18: 4, 12 and 60 m away.
+    assert np.allclose(steep.ceiling_at(*at), [0.08, 0.24, 1.0])
+    sigma = np.full(3, 0.1)
+    assert np.allclose(steep.effective_sigma(*at, sigma), [0.1, 0.24, 1.0])
+    assert np.allclose(steep.effective_sigma(*at, sigma, block=4.0), [0.1, 0.24, 1.0])
+    assert np.allclose(swept.effective_sigma(*at, sigma, block=4.0), 1.0)  # unseen: 1 anywhere
+    flat = swept.with_slope_ceiling(_PlanePosterior(0.0))
+    assert np.allclose(flat.effective_sigma(*at, sigma), 0.1)
+    # A fantasised swath keeps the ceiling; the swept strip itself stays at the map's sigma.
+    grown = steep.with_points(np.array([30.0]), np.array([40.0]))
+    assert np.allclose(grown.effective_sigma(*at, sigma), [0.1, 0.1, 1.0])
+    assert np.allclose(steep.effective_sigma(np.array([10.0]), np.array([40.0]), sigma[:1]), 0.1)
+
+
+def test_the_relief_ceiling_raises_unseen_seabed_beside_steep_seabed_above_the_prior():
+    area = SurveyArea.rectangle(0.0, 80.0, 0.0, 80.0)
+    swept = SweptCells.for_area(area, 4.0)
+    xs, ys = np.meshgrid(np.arange(0.5, 20.0, 1.0), np.arange(0.5, 80.0, 1.0))
+    swept.add(xs.ravel(), ys.ravel())
+    at = np.array([22.0, 30.0, 78.0]), np.full(3, 40.0)
+    # 4, 12 and 60 m from the nearest beam cell; the slope is extrapolated over at most the
+    # lengthscale (20 m), and unseen seabed is never worth less than the prior's sigma.
+    steep = swept.with_slope_ceiling(_PlanePosterior(0.2), relief=True)
+    assert np.allclose(steep.ceiling_at(*at), [1.0, 2.4, 4.0])
+    gentle = swept.with_slope_ceiling(_PlanePosterior(0.02), relief=True)
+    assert np.allclose(gentle.ceiling_at(*at), 1.0)
+    assert np.allclose(steep.effective_sigma(np.array([10.0]), np.array([40.0]), np.array([0.1])),
+                       0.1)  # swept seabed keeps the map's sigma

@@ -15,7 +15,8 @@ densest unseen seabed, so no horizon box hides unmapped seabed.
 Coverage (``unswept_as_unseen``): the planners keep a :class:`~bathyplan.planners.swept.SweptCells`
 belief from the beams recorded so far (at their estimated positions), extended along each tree
 edge, and value seabed no beam has reached as unseen (relative sigma at least 1), so the gaps a
-stationary map interpolates across confidently are still worth a pass. The myopic planner picks,
+stationary map interpolates across confidently are still worth a pass (with ``unswept_sigma =
+"slope"``, worth what the slope seen beside them says). The myopic planner picks,
 among its UCB optimum and those two frontier points, the one whose path is worth most per metre.
 
 Fail-safes (the paper's §III-D) catch only numerical failures
@@ -236,11 +237,15 @@ class _BOPlanner:
             return self._initial_plan(context)
         # Without the beams there is no coverage belief (not an empty one: that would make all
         # surveyed seabed look unseen).
-        belief = Belief(posterior, self._swept if context.beams is not None else None)
         t_start = time.perf_counter()
+        swept = self._swept if context.beams is not None else None
+        timing: dict[str, float] = {}
+        if swept is not None and self.config.unswept_sigma != "unseen":
+            swept = swept.with_slope_ceiling(posterior, self.config.unswept_sigma == "relief")
+            timing["ceiling_s"] = time.perf_counter() - t_start
+        belief = Belief(posterior, swept)
         deadline = context.deadline
         start = context.start
-        timing: dict[str, float] = {}
         layers: dict[str, str] = {}
         record: dict[str, Any] = {"planner": self.name}
         c = self.config

@@ -10,6 +10,10 @@ MEAN_TERMS = ("signed", "absolute", "none")
 """The UCB's mean term: the anomaly as the paper has it (``signed``: shallow seabed scores higher,
 deep seabed lower), its absolute value (a pit counts as much as a bank), or none (sigma alone)."""
 
+UNSWEPT_SIGMAS = ("unseen", "slope", "relief")
+"""What seabed no beam has reached is valued at: unseen seabed (relative sigma 1) or the slope
+floor (see :mod:`bathyplan.planners.swept`)."""
+
 
 @dataclass(frozen=True)
 class BOConfig:
@@ -31,6 +35,10 @@ class BOConfig:
             the search region (see ``_BOPlanner._frontier``; docs/design.md, "Planners").
         unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
             least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
+        unswept_sigma: with ``unswept_as_unseen``, what an unswept cell's relative sigma is
+            raised to: ``unseen`` (1, the prior's, wherever it lies) or ``slope`` (the slope
+            floor of the evaluator's depth sigma: the slope of the map's mean at the nearest
+            beam times the distance to it, at most 1); see :mod:`bathyplan.planners.swept`.
         unswept_prior_mean: with ``unswept_as_unseen``, such seabed also takes the prior's mean
             (anomaly 0) in the UCB integrand, not the map's extrapolation, in proportion to the
             share of a cell no beam has reached: unseen seabed is the prior, mean and sigma
@@ -66,6 +74,7 @@ class BOConfig:
     root_whole_area: bool = True
     frontier_to_area_edge: bool = True
     unswept_as_unseen: bool = True
+    unswept_sigma: str = "unseen"
     unswept_prior_mean: bool = True
     mean_term: str = "none"
     coverage_cell: float = 4.0
@@ -106,6 +115,9 @@ class BOConfig:
         if self.mean_term not in MEAN_TERMS:
             raise ConfigError(f"BOConfig.mean_term must be one of {MEAN_TERMS}, got "
                               f"{self.mean_term!r}")
+        if self.unswept_sigma not in UNSWEPT_SIGMAS:
+            raise ConfigError(f"BOConfig.unswept_sigma must be one of {UNSWEPT_SIGMAS}, got "
+                              f"{self.unswept_sigma!r}")
         if self.objective not in ("ucb", "variance"):
             raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "
                               f"{self.objective!r}")

@@ -11,6 +11,14 @@ interpolation says, and use the map's sigma where beams were recorded.
 :class:`SweptCells` is a boolean grid (corners at multiples of ``cell`` metres, so it nests in the
 path value's coarser lattice), built from the beams at their *estimated* positions (what the
 vehicle knows), with cells outside the survey area marked as swept (no reward for leaving it).
+
+What an unswept cell is worth (``[bo] unswept_sigma``): ``unseen`` raises its sigma to 1, the
+prior's, wherever it lies; ``slope`` raises it only to the slope floor the evaluator's depth
+sigma uses (:func:`bathyplan.survey.mapping.depth_sigma`): the slope of the map's mean at the
+nearest beam times the distance to it, in prior sigmas, at most 1. A gap beside flat seabed is
+then worth little more than the map's interpolation says, a gap beside steep seabed as much as
+unseen seabed, and seabed far from every beam is unseen seabed either way
+(:meth:`SweptCells.with_slope_ceiling`).
 """
 
 from __future__ import annotations
@@ -18,7 +26,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
+from bathyplan.map.base import MapPosterior
+from bathyplan.map.relief import mean_slope
 from bathyplan.world.area import SurveyArea
 
 
@@ -36,13 +47,19 @@ class SweptCells:
         i0, j0: lattice index of the grid's first column and row (``floor(x / cell)``).
         mask: (rows, cols) booleans; row ``j - j0`` and column ``i - i0`` is the cell
             ``[i cell, (i + 1) cell) x [j cell, (j + 1) cell)``.
+        outside: (rows, cols) booleans, the cells marked because they lie outside the area
+            (None: none are).
+        ceiling: (rows, cols) relative sigma an unswept cell is raised to (None: 1 everywhere,
+            unseen seabed).
     """
 
     cell: float
     i0: int
     j0: int
     mask: np.ndarray
-    _fractions: dict[int, tuple[int, int, np.ndarray]] = field(
+    outside: np.ndarray | None = None
+    ceiling: np.ndarray | None = None
+    _fractions: dict[int, tuple[int, int, np.ndarray, np.ndarray]] = field(
         default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -55,8 +72,8 @@ class SweptCells:
         cx = (np.arange(i0, i1 + 1) + 0.5) * cell
         cy = (np.arange(j0, j1 + 1) + 0.5) * cell
         xx, yy = np.meshgrid(cx, cy)
-        mask = ~area.contains(xx.ravel(), yy.ravel()).reshape(xx.shape)
-        return cls(float(cell), i0, j0, mask)
+        outside = ~area.contains(xx.ravel(), yy.ravel()).reshape(xx.shape)
+        return cls(float(cell), i0, j0, outside.copy(), outside)
 
     @property
     def fraction(self) -> float:
@@ -76,10 +93,44 @@ class SweptCells:
         self._fractions.clear()
 
     def with_points(self, x: np.ndarray, y: np.ndarray) -> SweptCells:
-        """A copy with the cells holding (x, y) marked swept."""
-        copy = SweptCells(self.cell, self.i0, self.j0, self.mask.copy())
+        """A copy with the cells holding (x, y) marked swept (the ceiling is kept: a tree node
+        values the seabed beside its fantasised swath as the real beams left it)."""
+        copy = SweptCells(self.cell, self.i0, self.j0, self.mask.copy(), self.outside,
+                          self.ceiling)
         copy.add(x, y)
         return copy
+
+    def with_slope_ceiling(self, posterior: MapPosterior, relief: bool = False,
+                           step: float = 1.0) -> SweptCells:
+        """A copy whose unswept cells are raised to a ceiling from the slope seen beside them.
+
+        The slope is that of the posterior's relative mean (prior sigmas per metre, central
+        differences of ``step`` m) at the centre of the nearest cell a beam reached; the
+        distance is the one between the two centres (m). Without ``relief`` the ceiling is
+        slope x distance, at most 1 (the slope floor: how far the seabed would be from the map
+        if it kept the slope seen at the data's edge, in prior sigmas). With ``relief`` it is
+        slope x min(distance, lengthscale), at least 1: unseen seabed is worth the prior's
+        sigma, and more beside seabed steep enough to leave the prior within a lengthscale.
+        Before any beam the ceiling is 1 everywhere.
+        """
+        beams = self.mask if self.outside is None else self.mask & ~self.outside
+        ceiling = np.ones(self.mask.shape)
+        if beams.any():
+            distance, (rows, cols) = distance_transform_edt(~beams, sampling=self.cell,
+                                                           return_indices=True)
+            unswept = ~self.mask
+            nearest = rows[unswept] * self.mask.shape[1] + cols[unswept]
+            owners, owner = np.unique(nearest, return_inverse=True)
+            cx = (owners % self.mask.shape[1] + self.i0 + 0.5) * self.cell
+            cy = (owners // self.mask.shape[1] + self.j0 + 0.5) * self.cell
+            slope = mean_slope(lambda px, py: posterior.predict_relative(px, py)[0], cx, cy,
+                               step)[owner.ravel()]
+            if relief:
+                reach = posterior.lengthscale * posterior.scale
+                ceiling[unswept] = np.maximum(slope * np.minimum(distance[unswept], reach), 1.0)
+            else:
+                ceiling[unswept] = np.minimum(slope * distance[unswept], 1.0)
+        return SweptCells(self.cell, self.i0, self.j0, self.mask, self.outside, ceiling)
 
     def swept(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """True where the point's cell is swept or lies outside the grid; the shape of ``x``."""
@@ -91,45 +142,71 @@ class SweptCells:
     def unswept_fraction(self, x: np.ndarray, y: np.ndarray, block: float) -> np.ndarray:
         """Share of unswept grid cells in the ``block``-metre lattice cell holding each point
         (lattice corners at multiples of ``block``, which must be a multiple of ``cell``)."""
+        return self.unswept(x, y, block)[0]
+
+    def unswept(self, x: np.ndarray, y: np.ndarray, block: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """(share of unswept grid cells, their mean ceiling) in the ``block``-metre lattice cell
+        holding each point; the ceiling is 1 where a block has no unswept cell. Each the shape
+        of ``x``."""
         factor = round(block / self.cell)
         if factor < 1 or abs(factor * self.cell - block) > 1e-9 * block:
             raise ValueError(f"block {block} m is not a multiple of the {self.cell} m grid")
         if factor not in self._fractions:
             self._fractions[factor] = self._block_fractions(factor)
-        b0, c0, grid = self._fractions[factor]
+        b0, c0, share, level = self._fractions[factor]
         col = np.floor(np.asarray(x, dtype=np.float64) / block).astype(np.int64) - c0
         row = np.floor(np.asarray(y, dtype=np.float64) / block).astype(np.int64) - b0
-        inside = (row >= 0) & (row < grid.shape[0]) & (col >= 0) & (col < grid.shape[1])
-        out = np.zeros(np.shape(row))
-        out[inside] = grid[row[inside], col[inside]]
-        return out
+        inside = (row >= 0) & (row < share.shape[0]) & (col >= 0) & (col < share.shape[1])
+        out, ceiling = np.zeros(np.shape(row)), np.ones(np.shape(row))
+        out[inside] = share[row[inside], col[inside]]
+        ceiling[inside] = level[row[inside], col[inside]]
+        return out, ceiling
 
-    def _block_fractions(self, factor: int) -> tuple[int, int, np.ndarray]:
-        """(first block row, first block column, unswept share per block): the mask padded with
-        swept cells to whole blocks, then averaged."""
+    def _block_fractions(self, factor: int) -> tuple[int, int, np.ndarray, np.ndarray]:
+        """(first block row, first block column, unswept share per block, mean ceiling of its
+        unswept cells): the mask padded with swept cells to whole blocks, then averaged."""
         r0, c0 = self.j0 // factor, self.i0 // factor
         top, left = self.j0 - r0 * factor, self.i0 - c0 * factor
         rows = -(-(top + self.mask.shape[0]) // factor) * factor
         cols = -(-(left + self.mask.shape[1]) // factor) * factor
+        inner = (slice(top, top + self.mask.shape[0]), slice(left, left + self.mask.shape[1]))
         padded = np.ones((rows, cols), dtype=bool)
-        padded[top:top + self.mask.shape[0], left:left + self.mask.shape[1]] = self.mask
-        unswept = ~padded.reshape(rows // factor, factor, cols // factor, factor)
-        return r0, c0, unswept.mean(axis=(1, 3))
+        padded[inner] = self.mask
+        lifted = np.zeros((rows, cols))
+        lifted[inner] = ~self.mask if self.ceiling is None else np.where(self.mask, 0.0,
+                                                                         self.ceiling)
+        shape = (rows // factor, factor, cols // factor, factor)
+        count = (~padded).reshape(shape).sum(axis=(1, 3))
+        level = np.where(count > 0, lifted.reshape(shape).sum(axis=(1, 3)) / np.maximum(count, 1),
+                         1.0)
+        return r0, c0, count / factor**2, level
+
+    def ceiling_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The ceiling of the cell holding each point (1 outside the grid or without one)."""
+        if self.ceiling is None:
+            return np.ones(np.shape(x))
+        row, col, inside = self._index(x, y)
+        out = np.ones(np.shape(row))
+        out[inside] = self.ceiling[row[inside], col[inside]]
+        return out
 
     def effective_sigma(self, x: np.ndarray, y: np.ndarray, sigma: np.ndarray,
                         block: float | None = None) -> np.ndarray:
-        """The map's relative sigma, raised towards at least 1 (unseen seabed) where no beam has
-        been: at points (``block`` None), or over the ``block``-metre lattice cell holding each
-        point, in proportion to the share of it no beam has reached."""
+        """The map's relative sigma, raised towards its ceiling (1, unseen seabed, without one)
+        where no beam has been: at points (``block`` None), or over the ``block``-metre lattice
+        cell holding each point, in proportion to the share of it no beam has reached."""
         if block is None:
-            return np.where(self.swept(x, y), sigma, np.maximum(sigma, 1.0))
-        return raised_sigma(sigma, self.unswept_fraction(x, y, block))
+            return np.where(self.swept(x, y), sigma,
+                            np.maximum(sigma, self.ceiling_at(x, y)))
+        return raised_sigma(sigma, *self.unswept(x, y, block))
 
 
-def raised_sigma(sigma: np.ndarray, unseen_share: np.ndarray) -> np.ndarray:
-    """Relative sigma raised towards at least 1 (unseen seabed) in proportion to the share of a
-    cell no beam has reached."""
-    return sigma + (np.maximum(sigma, 1.0) - sigma) * unseen_share
+def raised_sigma(sigma: np.ndarray, unseen_share: np.ndarray,
+                 ceiling: np.ndarray | float = 1.0) -> np.ndarray:
+    """Relative sigma raised towards at least ``ceiling`` (1: unseen seabed) in proportion to
+    the share of a cell no beam has reached."""
+    return sigma + (np.maximum(sigma, ceiling) - sigma) * unseen_share
 
 
 def effective_sigma(swept: SweptCells | None, x: np.ndarray, y: np.ndarray,

@@ -47,6 +47,7 @@ from scipy.ndimage import distance_transform_edt
 
 from bathyplan.errors import DataError
 from bathyplan.map.base import MapModel
+from bathyplan.map.relief import mean_slope
 from bathyplan.map.svgp import DepthPrior, MapConfig, OnlineMap
 from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import Scenario
@@ -147,11 +148,8 @@ def slope_floor(online_map: MapModel, distance: np.ndarray, near_x: np.ndarray,
         return floor
     nearest = np.column_stack([np.asarray(near_x)[beside], np.asarray(near_y)[beside]])
     points, owner = np.unique(nearest, axis=0, return_inverse=True)
-    offsets = np.array([[step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
-    probes = (points[None, :, :] + offsets[:, None, :]).reshape(-1, 2)
-    mean, _ = online_map.predict(probes[:, 0], probes[:, 1])
-    mean = mean.reshape(4, -1)
-    slope = np.hypot(mean[0] - mean[1], mean[2] - mean[3]) / (2.0 * step)
+    slope = mean_slope(lambda px, py: online_map.predict(px, py)[0], points[:, 0], points[:, 1],
+                       step)
     floor[beside] = slope[owner.ravel()] * distance[beside]
     return floor
 
