@@ -74,7 +74,7 @@ class BOConfig:
     root_whole_area: bool = True
     frontier_to_area_edge: bool = True
     unswept_as_unseen: bool = True
-    unswept_sigma: str = "unseen"
+    unswept_sigma: str = "relief"
     unswept_prior_mean: bool = True
     mean_term: str = "none"
     coverage_cell: float = 4.0
