@@ -15,8 +15,8 @@ densest unseen seabed, so no horizon box hides unmapped seabed.
 Coverage (``unswept_as_unseen``): the planners keep a :class:`~bathyplan.planners.swept.SweptCells`
 belief from the beams recorded so far (at their estimated positions), extended along each tree
 edge, and value seabed no beam has reached as unseen (relative sigma at least 1), so the gaps a
-stationary map interpolates across confidently are still worth a pass (with ``unswept_sigma =
-"slope"``, worth what the slope seen beside them says). The myopic planner picks,
+stationary map interpolates across confidently are still worth a pass, and more beside steep
+seabed (``unswept_sigma``). The myopic planner picks,
 among its UCB optimum and those two frontier points, the one whose path is worth most per metre.
 
 Fail-safes (the paper's §III-D) catch only numerical failures

@@ -10,9 +10,10 @@ MEAN_TERMS = ("signed", "absolute", "none")
 """The UCB's mean term: the anomaly as the paper has it (``signed``: shallow seabed scores higher,
 deep seabed lower), its absolute value (a pit counts as much as a bank), or none (sigma alone)."""
 
-UNSWEPT_SIGMAS = ("unseen", "slope", "relief")
-"""What seabed no beam has reached is valued at: unseen seabed (relative sigma 1) or the slope
-floor (see :mod:`bathyplan.planners.swept`)."""
+UNSWEPT_SIGMAS = ("relief", "unseen", "slope")
+"""What seabed no beam has reached is valued at: unseen seabed, more beside steep seabed
+(``relief``); unseen seabed, relative sigma 1 (``unseen``); the slope floor (``slope``). See
+:mod:`bathyplan.planners.swept`."""
 
 
 @dataclass(frozen=True)
@@ -36,9 +37,10 @@ class BOConfig:
         unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
             least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
         unswept_sigma: with ``unswept_as_unseen``, what an unswept cell's relative sigma is
-            raised to: ``unseen`` (1, the prior's, wherever it lies) or ``slope`` (the slope
-            floor of the evaluator's depth sigma: the slope of the map's mean at the nearest
-            beam times the distance to it, at most 1); see :mod:`bathyplan.planners.swept`.
+            raised to: ``relief`` (the default: at least 1, and beside steep seabed the slope
+            of the map's mean at the nearest beam times the distance to it, up to a
+            lengthscale), ``unseen`` (1 wherever it lies) or ``slope`` (the evaluator's slope
+            floor, at most 1); see :mod:`bathyplan.planners.swept`, docs/design.md, "Planners".
         unswept_prior_mean: with ``unswept_as_unseen``, such seabed also takes the prior's mean
             (anomaly 0) in the UCB integrand, not the map's extrapolation, in proportion to the
             share of a cell no beam has reached: unseen seabed is the prior, mean and sigma

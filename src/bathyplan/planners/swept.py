@@ -12,13 +12,13 @@ interpolation says, and use the map's sigma where beams were recorded.
 path value's coarser lattice), built from the beams at their *estimated* positions (what the
 vehicle knows), with cells outside the survey area marked as swept (no reward for leaving it).
 
-What an unswept cell is worth (``[bo] unswept_sigma``): ``unseen`` raises its sigma to 1, the
-prior's, wherever it lies; ``slope`` raises it only to the slope floor the evaluator's depth
-sigma uses (:func:`bathyplan.survey.mapping.depth_sigma`): the slope of the map's mean at the
-nearest beam times the distance to it, in prior sigmas, at most 1. A gap beside flat seabed is
-then worth little more than the map's interpolation says, a gap beside steep seabed as much as
-unseen seabed, and seabed far from every beam is unseen seabed either way
-(:meth:`SweptCells.with_slope_ceiling`).
+What an unswept cell is worth (``[bo] unswept_sigma``, see :meth:`SweptCells.with_slope_ceiling`):
+``relief`` (the default) raises its sigma to at least 1, the prior's, and beside steep seabed
+to the slope of the map's mean at the nearest beam times the distance to it (up to a
+lengthscale), since there the seabed leaves the prior faster than the map's mean follows;
+``unseen`` raises it to 1 wherever it lies; ``slope`` only to the slope floor the evaluator's
+depth sigma uses (:func:`bathyplan.survey.mapping.depth_sigma`: slope times distance, at most
+1), so a gap beside flat seabed is worth little more than the map's interpolation says.
 """
 
 from __future__ import annotations
