@@ -130,7 +130,7 @@ class SweptCells:
                 ceiling[unswept] = np.maximum(slope * np.minimum(distance[unswept], reach), 1.0)
             else:
                 ceiling[unswept] = np.minimum(slope * distance[unswept], 1.0)
-        return SweptCells(self.cell, self.i0, self.j0, self.mask, self.outside, ceiling)
+        return SweptCells(self.cell, self.i0, self.j0, self.mask.copy(), self.outside, ceiling)
 
     def swept(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """True where the point's cell is swept or lies outside the grid; the shape of ``x``."""
