@@ -12,7 +12,7 @@ from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.failsafe import PlanningFailure
-from bathyplan.planners.settings import BOConfig
+from bathyplan.planners.settings import UNSWEPT_SIGMAS, BOConfig
 from bathyplan.planners.swept import SweptCells
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
@@ -181,7 +181,7 @@ def _half_surveyed_posterior():
     return scenario, online.snapshot(), beams
 
 
-@pytest.mark.parametrize("unswept_sigma", ["unseen", "slope"])
+@pytest.mark.parametrize("unswept_sigma", UNSWEPT_SIGMAS)
 @pytest.mark.parametrize("objective", ["ucb", "variance"])
 @pytest.mark.parametrize("planner_type", [bo.MyopicPlanner, bo.NonMyopicPlanner])
 def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective, unswept_sigma):
