@@ -133,6 +133,14 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["median_onboard_realtime_factor"]) == pytest.approx(
         np.median([s["onboard_realtime_factor"] for s in summaries]))
     assert rows["lawnmower"]["median_t_r_s"] == ""  # the lawn-mower times no plan
+    within = min(m[:, 7].min() for m in my)  # within_2sigma
+    assert float(rows["myopic"]["least_within_2sigma"]) == pytest.approx(within)
+    assert int(rows["myopic"]["runs_under_calibration_target"]) == sum(
+        m[:, 7].min() < 0.9 for m in my)
+    assert float(rows["myopic"]["max_rmse_ratio"]) == pytest.approx(
+        max((m[:, 3] / m[0, 3]).max() for m in my))
+    report = (out / "report.md").read_text()
+    assert f"| myopic | {100 * within:.1f} % |" in report
 
 
 def test_ray_and_process_pool_give_identical_metrics(tmp_path):

@@ -11,6 +11,9 @@
   error gap (final RMSE minus the lawn-mower's) as a share of RMSE(0); final coverage; and the
   share of plans per outcome; the median planning iteration t_r and the median wall over simulated
   time, whole and onboard. Written to ``report.md`` and ``summary.csv``.
+- Calibration per scenario and planner: the worst run's least share of cells within 2 sigma
+  over its checkpoints (as its ``metrics.csv`` scored it), how many runs have a checkpoint under
+  90 %, and the highest RMSE(d) / RMSE(0).
 - Where the final error is: per planner, the final map's cells, share of squared error and RMSE
   in bands of distance to the nearest beam (``final_error_by_beam_distance`` in each run's
   summary; for runs made before it was recorded, recomputed once from ``map_final.pt`` and
@@ -187,6 +190,22 @@ def _speed(group: list[dict]) -> dict[str, float]:
             "median_onboard_realtime_factor": median(onboard)}
 
 
+CALIBRATION_TARGET = 0.9
+"""The share of cells within 2 sigma a calibrated map keeps at every checkpoint (docs/design.md,
+"Map")."""
+
+
+def _calibration(group: list[dict]) -> dict[str, float]:
+    """The worst run's least share of cells within 2 sigma over its checkpoints, how many runs
+    have a checkpoint under :data:`CALIBRATION_TARGET`, and the highest RMSE(d) / RMSE(0)."""
+    least = [float(np.min(r["metrics"]["within_2sigma"])) for r in group
+             if "within_2sigma" in r["metrics"] and len(r["metrics"]["within_2sigma"])]
+    ratio = [float(np.max(r["metrics"]["rmse_m"] / r["metrics"]["rmse_m"][0])) for r in group]
+    return {"least_within_2sigma": min(least) if least else float("nan"),
+            "runs_under_calibration_target": sum(v < CALIBRATION_TARGET for v in least),
+            "max_rmse_ratio": max(ratio)}
+
+
 def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
     """One row per (scenario, planner), means over seeds."""
     rows = []
@@ -221,6 +240,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
+            **_calibration(group),
             **_speed(group),
             **{f"plans_{k.replace(' ', '_')}": v / total for k, v in sorted(outcomes.items())},
         })
@@ -377,6 +397,15 @@ def write_report(root: Path) -> Path:
             lines.append(f"| {row['planner']} | {_number(row['median_t_r_s'], 3)} | "
                          f"{_number(row['median_realtime_factor'], 3)} | "
                          f"{_number(row['median_onboard_realtime_factor'], 3)} |")
+        lines += ["", "| planner | least share of cells within 2σ (worst run) | runs with a "
+                  f"checkpoint under {100 * CALIBRATION_TARGET:.0f} % | highest RMSE(d) / "
+                  "RMSE(0) |", "| --- | --- | --- | --- |"]
+        for row in (r for r in rows if r["scenario"] == scenario):
+            least = (f"{100 * row['least_within_2sigma']:.1f} %"
+                     if np.isfinite(row["least_within_2sigma"]) else "—")
+            lines.append(f"| {row['planner']} | {least} | "
+                         f"{row['runs_under_calibration_target']} of {row['seeds']} | "
+                         f"{row['max_rmse_ratio']:.2f} |")
         lines.append("")
         lines += error_band_table(runs, scenario)
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
@@ -388,7 +417,9 @@ def write_report(root: Path) -> Path:
               "them) 1 - d_finish / d_adaptive, d_adaptive being the adaptive pattern's length. "
               "Path / straight line and new seabed per metre are "
               "medians over plans; 'least over 200 m' is the worst run's least new seabed per "
-              "metre over any 200 m of path before 90 % coverage (from the checkpoints).", ""]
+              "metre over any 200 m of path before 90 % coverage (from the checkpoints). The "
+              "share of cells within 2σ is as each run's metrics.csv scored it: runs made "
+              "before the depth σ's slope floor (docs/design.md, \"Map\") score it without.", ""]
     report = root / "report.md"
     report.write_text("\n".join(lines))
     return report
