@@ -140,7 +140,7 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["max_rmse_ratio"]) == pytest.approx(
         max((m[:, 3] / m[0, 3]).max() for m in my))
     report = (out / "report.md").read_text()
-    assert f"| myopic | {100 * within:.1f} % |" in report
+    assert f"| myopic | {100 * within:.2f} % |" in report
 
 
 def test_ray_and_process_pool_give_identical_metrics(tmp_path):

@@ -401,7 +401,7 @@ def write_report(root: Path) -> Path:
                   f"checkpoint under {100 * CALIBRATION_TARGET:.0f} % | highest RMSE(d) / "
                   "RMSE(0) |", "| --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
-            least = (f"{100 * row['least_within_2sigma']:.1f} %"
+            least = (f"{100 * row['least_within_2sigma']:.2f} %"
                      if np.isfinite(row["least_within_2sigma"]) else "—")
             lines.append(f"| {row['planner']} | {least} | "
                          f"{row['runs_under_calibration_target']} of {row['seeds']} | "
