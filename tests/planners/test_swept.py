@@ -24,7 +24,7 @@ def test_cells_outside_the_area_count_as_swept_and_beams_mark_their_cells():
     assert not swept.swept(np.array([5.0]), np.array([5.0]))[0]  # the original is untouched
     half = SweptCells.for_area(SurveyArea.rectangle(0.0, 8.0, 0.0, 8.0), 1.0)
     half.add(np.arange(4) + 0.5, np.full(4, 0.5))  # one row of four 1 m cells
-    assert half.unswept_fraction(np.array([1.0]), np.array([1.0]), 4.0)[0] == 0.75
+    assert half.unswept(np.array([1.0]), np.array([1.0]), 4.0)[0][0] == 0.75
     sigma = np.array([0.2, 0.2])
     assert grown.effective_sigma(np.array([5.0, 9.0]), np.array([5.0, 5.0]), sigma).tolist() \
         == [0.2, 1.0]

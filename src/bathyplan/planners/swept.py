@@ -139,16 +139,12 @@ class SweptCells:
         out[inside] = self.mask[row[inside], col[inside]]
         return out
 
-    def unswept_fraction(self, x: np.ndarray, y: np.ndarray, block: float) -> np.ndarray:
-        """Share of unswept grid cells in the ``block``-metre lattice cell holding each point
-        (lattice corners at multiples of ``block``, which must be a multiple of ``cell``)."""
-        return self.unswept(x, y, block)[0]
-
     def unswept(self, x: np.ndarray, y: np.ndarray, block: float
                 ) -> tuple[np.ndarray, np.ndarray]:
         """(share of unswept grid cells, their mean ceiling) in the ``block``-metre lattice cell
-        holding each point; the ceiling is 1 where a block has no unswept cell. Each the shape
-        of ``x``."""
+        holding each point (lattice corners at multiples of ``block``, which must be a multiple
+        of ``cell``); the ceiling is 1 where a block has no unswept cell. Each the shape of
+        ``x``."""
         factor = round(block / self.cell)
         if factor < 1 or abs(factor * self.cell - block) > 1e-9 * block:
             raise ValueError(f"block {block} m is not a multiple of the {self.cell} m grid")

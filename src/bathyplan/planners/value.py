@@ -214,15 +214,14 @@ def path_values(
     unique_code, cell_index = np.unique(cell_code, return_inverse=True)
     unique_cells = np.column_stack([unique_code // span[1] + low[0], unique_code % span[1] + low[1]])
     centres = (unique_cells + 0.5) * settings.cell
-    unseen_share, ceiling = None, np.ones(len(centres))
-    if swept is not None:
-        unseen_share, ceiling = swept.unswept(centres[:, 0], centres[:, 1], settings.cell)
+    unseen_share, ceiling = (None, None) if swept is None else swept.unswept(
+        centres[:, 0], centres[:, 1], settings.cell)
     area = settings.cell**2
     n = len(paths)
     if settings.objective == "ucb":
         anomaly, sigma = posterior.predict_relative(centres[:, 0], centres[:, 1])
         anomaly = ucb_mean_term(anomaly, settings.mean_term)
-        if unseen_share is not None:
+        if unseen_share is not None and ceiling is not None:
             sigma = raised_sigma(sigma, unseen_share, ceiling)
             if settings.unswept_prior_mean:
                 anomaly = anomaly * (1.0 - unseen_share)
