@@ -133,6 +133,12 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["median_onboard_realtime_factor"]) == pytest.approx(
         np.median([s["onboard_realtime_factor"] for s in summaries]))
     assert rows["lawnmower"]["median_t_r_s"] == ""  # the lawn-mower times no plan
+    logs = [p["optimiser"] for f in folders
+            for p in map(json.loads, (f / "plans.jsonl").read_text().splitlines())
+            if "optimiser" in p]
+    assert float(rows["myopic"]["acquisitions_retried"]) == pytest.approx(
+        sum(g["retried"] for g in logs) / sum(g["acquisitions"] for g in logs))
+    assert rows["lawnmower"]["acquisitions_retried"] == ""
     within = min(m[:, 7].min() for m in my)  # within_2sigma
     assert float(rows["myopic"]["least_within_2sigma"]) == pytest.approx(within)
     assert int(rows["myopic"]["runs_under_calibration_target"]) == sum(

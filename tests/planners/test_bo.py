@@ -1,6 +1,7 @@
 import dataclasses
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -124,6 +125,27 @@ def test_an_injected_botorch_failure_falls_back_and_the_survey_completes(tmp_pat
     plans = _plans(out)[1:]
     assert {p["outcome"] for p in plans} == {"random fallback"}
     assert all("injected frontier" in p["frontier_error"] for p in plans)
+
+
+def test_botorch_retries_are_counted_per_plan_and_per_run(tmp_path, monkeypatch):
+    import bathyplan.planners.acquisition as acquisition
+
+    real = acquisition.optimize_acqf
+
+    def retried(*args, **kwargs):
+        warnings.warn("Optimization failed in `gen_candidates_scipy` with the following "
+                      "warning(s): [ABNORMAL] Trying again with a new set of initial "
+                      "conditions.", RuntimeWarning, stacklevel=2)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(acquisition, "optimize_acqf", retried)
+    _, out = _run(tmp_path, "retried")
+    plans = _plans(out)[1:]
+    # The root's myopic optimum, then one qUCB optimisation per expanded node.
+    assert all(p["optimiser"]["retried"] == p["optimiser"]["acquisitions"] >= 2 for p in plans)
+    assert all(p["optimiser"]["failed_twice"] == 0 for p in plans)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["optimiser"]["retried"] == sum(p["optimiser"]["retried"] for p in plans)
 
 
 def test_a_myopic_optimum_inside_the_excluded_disc_falls_back_to_the_frontier(tmp_path,

@@ -190,6 +190,21 @@ def _speed(group: list[dict]) -> dict[str, float]:
             "median_onboard_realtime_factor": median(onboard)}
 
 
+def _optimiser(group: list[dict]) -> dict[str, float]:
+    """BoTorch's own fail-safes over the group's plans: the share of acquisition optimisations
+    it ran again from new initial conditions, the share that failed again, and the failed
+    fitting attempts of the heading GP per plan. NaN when no plan recorded them (runs made
+    before they were, and planners without an optimiser)."""
+    logs = [p["optimiser"] for r in group for p in r["plans"] if "optimiser" in p]
+    calls = sum(log["acquisitions"] for log in logs)
+    if not calls:
+        return {"acquisitions_retried": float("nan"), "acquisitions_failed_twice": float("nan"),
+                "fit_retries_per_plan": float("nan")}
+    return {"acquisitions_retried": sum(log["retried"] for log in logs) / calls,
+            "acquisitions_failed_twice": sum(log["failed_twice"] for log in logs) / calls,
+            "fit_retries_per_plan": sum(log["fit_retries"] for log in logs) / len(logs)}
+
+
 CALIBRATION_TARGET = 0.9
 """The share of cells within 2 sigma a calibrated map keeps at every checkpoint (docs/design.md,
 "Map")."""
@@ -242,6 +257,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             **_plan_diagnostics(group),
             **_calibration(group),
             **_speed(group),
+            **_optimiser(group),
             **{f"plans_{k.replace(' ', '_')}": v / total for k, v in sorted(outcomes.items())},
         })
     return rows
@@ -392,11 +408,16 @@ def write_report(root: Path) -> Path:
                 f"{_number(row['least_sweep_m2_per_m'], 1)} | "
                 f"{shares} |")
         lines += ["", "| planner | median t_r (s) | wall / simulated time | onboard (less the "
-                  "metrics and logs) |", "| --- | --- | --- | --- |"]
+                  "metrics and logs) | acquisitions BoTorch retried (failed twice) | heading "
+                  "fit retries per plan |", "| --- | --- | --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
+            retried = (f"{100 * row['acquisitions_retried']:.1f} % "
+                       f"({100 * row['acquisitions_failed_twice']:.1f} %)"
+                       if np.isfinite(row["acquisitions_retried"]) else "—")
             lines.append(f"| {row['planner']} | {_number(row['median_t_r_s'], 3)} | "
                          f"{_number(row['median_realtime_factor'], 3)} | "
-                         f"{_number(row['median_onboard_realtime_factor'], 3)} |")
+                         f"{_number(row['median_onboard_realtime_factor'], 3)} | {retried} | "
+                         f"{_number(row['fit_retries_per_plan'], 2)} |")
         lines += ["", "| planner | least share of cells within 2σ (worst run) | runs with a "
                   f"checkpoint under {100 * CALIBRATION_TARGET:.0f} % | highest RMSE(d) / "
                   "RMSE(0) |", "| --- | --- | --- | --- |"]
@@ -419,7 +440,11 @@ def write_report(root: Path) -> Path:
               "medians over plans; 'least over 200 m' is the worst run's least new seabed per "
               "metre over any 200 m of path before 90 % coverage (from the checkpoints). The "
               "share of cells within 2σ is as each run's metrics.csv scored it: runs made "
-              "before the depth σ's slope floor (docs/design.md, \"Map\") score it without.", ""]
+              "before the depth σ's slope floor (docs/design.md, \"Map\") score it without. "
+              "BoTorch's retries: the share of acquisition optimisations it ran again from new "
+              "initial conditions after an L-BFGS-B restart failed, and in brackets the share "
+              "that failed again (it then keeps the best point found); '—' for runs made "
+              "before plans recorded them.", ""]
     report = root / "report.md"
     report.write_text("\n".join(lines))
     return report

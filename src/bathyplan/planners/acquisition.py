@@ -22,7 +22,7 @@ from botorch.sampling import SobolQMCNormalSampler
 from gpytorch.distributions import MultivariateNormal
 
 from bathyplan.map.base import MapPosterior
-from bathyplan.planners.failsafe import PlanningFailure
+from bathyplan.planners.failsafe import OptimiserLog, PlanningFailure
 from bathyplan.planners.value import ucb_mean_term
 
 
@@ -75,6 +75,7 @@ def optimise_ucb(
     posterior: MapPosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
     exclude: tuple[float, float, float] | None = None, mean_term: str = "none",
+    log: OptimiserLog | None = None,
 ) -> tuple[np.ndarray, float]:
     """Maximise UCB (q = 1, analytic) or qUCB (q > 1, Monte Carlo) over a box.
 
@@ -84,6 +85,7 @@ def optimise_ucb(
         exclude: (x, y, radius) of a disc the candidates must avoid; candidates the optimiser
             still leaves inside it are dropped.
         mean_term: the UCB's mean term (:data:`~bathyplan.planners.settings.MEAN_TERMS`).
+        log: counts the optimisation and BoTorch's retries of it.
 
     Returns:
         (k, 2) candidates, k <= q (points inside the excluded disc dropped), and the
@@ -104,9 +106,10 @@ def optimise_ucb(
         acquisition = PenalizedAcquisitionFunction(
             acquisition, DiscPenalty(exclude[:2], exclude[2]), 2.0 * (1.0 + beta**0.5))
     box = torch.as_tensor(bounds, dtype=torch.float64)
-    candidates, value = optimize_acqf(
-        acquisition, bounds=box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
-        options={"maxiter": maxiter, "seed": seed})
+    with (log or OptimiserLog()).acquisition():
+        candidates, value = optimize_acqf(
+            acquisition, bounds=box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
+            options={"maxiter": maxiter, "seed": seed})
     result = candidates.detach().cpu().numpy().reshape(q, 2)
     if value is None or not np.isfinite(result).all() or not torch.isfinite(value).all():
         raise PlanningFailure("acquisition optimisation returned non-finite candidates")

@@ -27,7 +27,8 @@ excluded disc: the frontier point worth most per metre), ``random fallback`` (a 
 viewpoint in the horizon region outside the excluded disc). When no time is left for layer 2,
 the heading points from the start to the viewpoint. Before the map holds any beam, the first
 segment runs straight ahead (``initial``).
-Each plan records every layer's outcome under ``layers``.
+Each plan records every layer's outcome under ``layers``, and what the optimisers' own
+fail-safes did (BoTorch's retries) under ``optimiser``.
 """
 
 from __future__ import annotations
@@ -44,7 +45,12 @@ from scipy.ndimage import uniform_filter
 from bathyplan.map.base import MapPosterior
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import Plan, PlanningContext
-from bathyplan.planners.failsafe import NUMERICAL_FAILURES, PlanningFailure, describe
+from bathyplan.planners.failsafe import (
+    NUMERICAL_FAILURES,
+    OptimiserLog,
+    PlanningFailure,
+    describe,
+)
 from bathyplan.planners.heading import optimise_heading
 from bathyplan.planners.settings import BOConfig
 from bathyplan.planners.swept import SweptCells, effective_sigma
@@ -102,6 +108,7 @@ class _BOPlanner:
             else (x0, y0, x1, y1)
         self._swept = SweptCells.for_area(area, c.coverage_cell) if c.unswept_as_unseen else None
         self._beams_seen = 0
+        self._log = OptimiserLog()  # the current plan's; the tree's callbacks add to it
 
     def _update_swept(self, context: PlanningContext) -> None:
         """Add the beams recorded since the last plan to the coverage belief."""
@@ -188,7 +195,7 @@ class _BOPlanner:
         c = self.config
         offset = _bearing(start, x, y) if first is None else first
         result = optimise_heading(objective, c.heading_initial, c.heading_iterations,
-                                  c.heading_beta, offset=offset)
+                                  c.heading_beta, offset=offset, log=self._log)
         return result.heading, {"heading_value": round(result.value, 6),
                                 "heading_evaluations": len(result.evaluations)}
 
@@ -238,6 +245,7 @@ class _BOPlanner:
         # Without the beams there is no coverage belief (not an empty one: that would make all
         # surveyed seabed look unseen).
         t_start = time.perf_counter()
+        self._log = OptimiserLog()
         swept = self._swept if context.beams is not None else None
         timing: dict[str, float] = {}
         if swept is not None and self.config.unswept_sigma != "unseen":
@@ -255,7 +263,8 @@ class _BOPlanner:
         try:
             myopic, _ = optimise_ucb(posterior, self.horizon_bounds(start, root=True), c.beta, 1,
                                      self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
-                                     exclude=self._exclusion(start), mean_term=c.mean_term)
+                                     exclude=self._exclusion(start), mean_term=c.mean_term,
+                                     log=self._log)
             if len(myopic) == 0:
                 raise PlanningFailure("the UCB optimum lies inside the excluded disc")
             myopic_xy = myopic[0]
@@ -319,7 +328,7 @@ class _BOPlanner:
         record.update({
             "outcome": outcome, "viewpoint": [round(x, 3), round(y, 3)],
             "heading": round(path.end.yaw, 5), "heading_optimised": layers.get("heading") == "ok",
-            "tree_nodes": nodes, "layers": layers,
+            "tree_nodes": nodes, "layers": layers, "optimiser": self._log.record(),
             "length_ratio": round(path.length / max(straight, 1e-9), 4),
             "timing": {k: round(v, 4) for k, v in timing.items()},
         })
@@ -366,7 +375,7 @@ class _BOPlanner:
         candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),
                                      c.beta, c.q, self._seed(), c.num_restarts, c.raw_samples,
                                      c.maxiter, c.mc_samples, exclude=self._exclusion(node.pose),
-                                     mean_term=c.mean_term)
+                                     mean_term=c.mean_term, log=self._log)
         if c.root_whole_area:
             candidates = np.vstack([candidates, self._frontier(belief, node.pose)])
         if len(candidates) == 0:

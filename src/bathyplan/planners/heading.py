@@ -11,7 +11,6 @@ next heading maximises analytic UCB on a dense grid of headings (exact for a 1-D
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,6 +22,8 @@ from botorch.models.model import Model
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from gpytorch.kernels import PeriodicKernel, ScaleKernel
 from gpytorch.mlls import ExactMarginalLogLikelihood
+
+from bathyplan.planners.failsafe import OptimiserLog
 
 
 @dataclass
@@ -56,6 +57,7 @@ def optimise_heading(
     beta: float = 4.0,
     grid_size: int = 360,
     offset: float = 0.0,
+    log: OptimiserLog | None = None,
 ) -> HeadingResult:
     """Maximise a heading objective by BO with fantasised updates.
 
@@ -65,6 +67,7 @@ def optimise_heading(
         n_iterations: BO steps after it.
         beta: UCB weight of the heading acquisition.
         grid_size: headings on which the acquisition is maximised.
+        log: counts the GP fit's failed attempts (without one they are not shown).
     """
     x = (offset + np.arange(n_initial) * 2 * math.pi / n_initial + math.pi) % (2 * math.pi)
     x = x - math.pi
@@ -77,8 +80,7 @@ def optimise_heading(
         tx = torch.as_tensor(x[:, None], dtype=torch.float64)
         ty = torch.as_tensor(y_std[:, None], dtype=torch.float64)
         gp = _periodic_gp(tx, ty)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with (log or OptimiserLog()).fit():
             fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
         model: Model = gp  # conditioning on new headings returns a BoTorch Model
         grid = torch.linspace(-math.pi, math.pi, grid_size + 1, dtype=torch.float64)[:-1, None]

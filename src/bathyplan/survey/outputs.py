@@ -55,6 +55,15 @@ def _layer_outcomes(plans: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
     return {layer: dict(c) for layer, c in counts.items()}
 
 
+def _optimiser_totals(plans: list[dict[str, Any]]) -> dict[str, int]:
+    """The optimisers' own fail-safes (BoTorch's retries), summed over the plans that record
+    them (``optimiser`` in plans.jsonl; empty for planners that run no optimiser)."""
+    totals: Counter = Counter()
+    for plan in plans:
+        totals.update(plan.get("optimiser", {}))
+    return dict(totals)
+
+
 def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str, Any]:
     """The run's headline numbers."""
     return {
@@ -68,6 +77,7 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
         "plans": len(result.plans),
         "plan_outcomes": dict(Counter(p.get("outcome") for p in result.plans if "outcome" in p)),
         "layer_outcomes": _layer_outcomes(result.plans),
+        "optimiser": _optimiser_totals(result.plans),
         "area_ha": round(scenario.area.size_m2 / 10_000, 4),
         "grid_cell_size_m": scenario.bathymetry.cell_size,
         "grid_crs": crs_name(scenario.bathymetry.georef.crs_wkt),
