@@ -258,10 +258,12 @@ def run_campaign(
         bar.update(1)
         finished = counts["done"] + counts["failed"]
         left = len(specs) - len(results)
-        eta = (time.perf_counter() - started) / finished * left / max(workers, 1) * max(
-            min(workers, left), 1) if finished else float("nan")
+        eta = "not known until a run finishes"
+        if finished:
+            per_run = (time.perf_counter() - started) / finished
+            eta = f"~{per_run * left / max(workers, 1) * max(min(workers, left), 1) / 60:.1f} min"
         bar.set_postfix_str(f"done {counts['done']} skipped {counts['skipped']} running "
-                            f"{running} failed {counts['failed']} left ~{eta / 60:.1f} min")
+                            f"{running} failed {counts['failed']} left {eta}")
 
     try:
         if backend == "ray":
