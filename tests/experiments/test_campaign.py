@@ -98,8 +98,6 @@ def test_sigkill_then_restart_completes_without_redoing_or_losing_runs(tmp_path)
 def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     import csv
 
-    import numpy as np
-
     out = tmp_path / "camp"
     assert main(_campaign(tmp_path, out)) == 0
     assert main(["report", str(out)]) == 0
@@ -147,6 +145,10 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
         max((m[:, 3] / m[0, 3]).max() for m in my))
     report = (out / "report.md").read_text()
     assert f"| myopic | {100 * within:.2f} % |" in report
+    reached = int(rows["myopic"]["finished_runs"])
+    verdict = "met" if reached >= 0.8 * 2 else "**missed**"
+    assert (f"| myopic reaches the level on ≥ 80 % of seeds | {reached} of 2 | {verdict} |"
+            in report)
 
 
 def test_ray_and_process_pool_give_identical_metrics(tmp_path):
@@ -181,19 +183,6 @@ def test_report_says_never_and_gives_the_lawnmower_no_saving(tmp_path):
                   if line.startswith("| planner"))
     column = [c.strip() for c in header.split("|")].index("saving")
     assert lawnmower.split("|")[column].strip() == "—"
-
-
-def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
-    from bathyplan.experiments.report import least_sweep_rate
-
-    d = np.arange(0.0, 1001.0, 50.0)
-    coverage = np.minimum(d / 1000.0, 1.0)  # 1 ha at 10 m^2/m ...
-    coverage[(d > 300) & (d <= 500)] = 0.3  # ... except a 200 m stall
-    coverage = np.maximum.accumulate(coverage)
-    rate = least_sweep_rate({"distance_m": d, "coverage": coverage}, 10_000.0)
-    assert rate == pytest.approx(0.0)
-    assert least_sweep_rate({"distance_m": d, "coverage": d / 1000.0}, 10_000.0) == \
-        pytest.approx(10.0)
 
 
 def test_a_resume_with_other_settings_is_refused_and_force_redoes_exactly_those(tmp_path):

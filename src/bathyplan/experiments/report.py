@@ -138,6 +138,20 @@ def distance_to_finish(metrics: dict[str, np.ndarray], threshold: float) -> floa
 FINISH_MARGIN = 0.01
 """Distance to finish: RMSE within the lawn-mower's final level + this share of RMSE(0)."""
 
+# The project's targets (docs/design.md, "Evaluation"), checked by :func:`targets_table`.
+SAVING_TARGET = 0.5
+"""Mean distance saving of the non-myopic planner against the lawn-mower."""
+MYOPIC_REACH_TARGET = 0.8
+"""Share of seeds on which the myopic planner reaches the lawn-mower's level."""
+SWEEP_TARGET_M2_PER_M = 2.0
+"""Least new seabed per metre over any 200 m of an informative run before 90 % coverage."""
+T_R_TARGET_S = 1.0
+"""Median planning iteration of the non-myopic planner (depth 2, q = 3)."""
+REALTIME_TARGET = 0.1
+"""Median wall over simulated time of a non-myopic survey, whole."""
+RMSE_RATIO_TARGET = 1.1
+"""RMSE(d) / RMSE(0) that no checkpoint of any run may exceed."""
+
 
 def _number(value: float, digits: int) -> str:
     return f"{value:.{digits}f}" if np.isfinite(value) else "—"
@@ -167,9 +181,11 @@ def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
              if p.get("flown_m", 0) > 0 and "swept_m2_per_m" in p]
     least = [least_sweep_rate(r["metrics"], r["summary"]["area_ha"] * 1e4) for r in group]
     least = [v for v in least if np.isfinite(v)]
+    under = sum(v < SWEEP_TARGET_M2_PER_M for v in least)
     return {"median_length_ratio": float(np.median(ratios)) if ratios else float("nan"),
             "median_swept_m2_per_m": float(np.median(swept)) if swept else float("nan"),
-            "least_sweep_m2_per_m": float(min(least)) if least else float("nan")}
+            "least_sweep_m2_per_m": float(min(least)) if least else float("nan"),
+            "runs_under_sweep_target": under}
 
 
 def _speed(group: list[dict]) -> dict[str, float]:
@@ -345,6 +361,56 @@ def figure4(root: Path, scenario: str, planner: str, path: Path) -> bool:
     return True
 
 
+def targets_table(rows: list[dict], scenario: str) -> list[str]:
+    """Markdown lines: each of the project's targets on ``scenario``, the measured figure, and
+    whether it is met (on the runs at hand: a campaign still running can meet a target only
+    provisionally). Empty without a lawn-mower and a non-myopic or myopic planner."""
+    by = {r["planner"]: r for r in rows if r["scenario"] == scenario}
+    lawnmower = by.get("lawnmower")
+    informative = [by[p] for p in ("nonmyopic", "myopic") if p in by]
+    if lawnmower is None or not informative:
+        return []
+    checks: list[tuple[str, str, bool]] = []
+    nm, my = by.get("nonmyopic"), by.get("myopic")
+    if nm is not None:
+        checks += [
+            ("non-myopic reaches the lawn-mower's level on every seed",
+             f"{nm['finished_runs']} of {nm['seeds']}", nm["finished_runs"] == nm["seeds"]),
+            (f"non-myopic mean saving ≥ {100 * SAVING_TARGET:.0f} %",
+             f"{100 * nm['saving']:.1f} %" if np.isfinite(nm["saving"]) else "never",
+             bool(nm["saving"] >= SAVING_TARGET)),
+            ("non-myopic final RMSE no worse than the lawn-mower's",
+             f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m",
+             nm["final_rmse_m"] <= lawnmower["final_rmse_m"]),
+            (f"non-myopic median t_r ≤ {T_R_TARGET_S:g} s", f"{nm['median_t_r_s']:.2f} s",
+             bool(nm["median_t_r_s"] <= T_R_TARGET_S)),
+            (f"non-myopic median wall / simulated time ≤ {REALTIME_TARGET:g}",
+             f"{nm['median_realtime_factor']:.3f} (onboard "
+             f"{nm['median_onboard_realtime_factor']:.3f})",
+             bool(nm["median_realtime_factor"] <= REALTIME_TARGET))]
+    if my is not None:
+        checks.append((f"myopic reaches the level on ≥ {100 * MYOPIC_REACH_TARGET:.0f} % of "
+                       "seeds", f"{my['finished_runs']} of {my['seeds']}",
+                       my["finished_runs"] >= MYOPIC_REACH_TARGET * my["seeds"]))
+    under = sum(r["runs_under_sweep_target"] for r in informative)
+    checks.append((f"no informative run sweeps < {SWEEP_TARGET_M2_PER_M:g} m²/m over 200 m "
+                   "before 90 % coverage",
+                   f"{under} of {sum(r['seeds'] for r in informative)} runs do", under == 0))
+    everyone = [r for r in rows if r["scenario"] == scenario]
+    low = sum(r["runs_under_calibration_target"] for r in everyone)
+    checks += [
+        (f"every run keeps ≥ {100 * CALIBRATION_TARGET:.0f} % of cells within 2σ at every "
+         "checkpoint", f"{low} of {sum(r['seeds'] for r in everyone)} runs do not; least "
+         f"{100 * min(r['least_within_2sigma'] for r in everyone):.2f} %", low == 0),
+        (f"RMSE(d) ≤ {RMSE_RATIO_TARGET:g} × RMSE(0) throughout",
+         f"highest {max(r['max_rmse_ratio'] for r in everyone):.2f}",
+         max(r["max_rmse_ratio"] for r in everyone) <= RMSE_RATIO_TARGET)]
+    lines = ["| target | measured | |", "| --- | --- | --- |"]
+    lines += [f"| {what} | {figure} | {'met' if ok else '**missed**'} |"
+              for what, figure, ok in checks]
+    return [*lines, ""]
+
+
 def timing_table(runs: dict[tuple[str, str], list[dict]]) -> list[tuple[str, str, str]]:
     """(planner, component, 'mean ± std s') over all plans that timed that component."""
     out = []
@@ -428,6 +494,10 @@ def write_report(root: Path) -> Path:
                          f"{row['runs_under_calibration_target']} of {row['seeds']} | "
                          f"{row['max_rmse_ratio']:.2f} |")
         lines.append("")
+        targets = targets_table(rows, scenario)
+        if targets:
+            lines += [f"Targets on {scenario} (docs/design.md, \"Evaluation\"), on the runs "
+                      "above:", "", *targets]
         lines += error_band_table(runs, scenario)
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
               "| planner | component | time |", "| --- | --- | --- |"]

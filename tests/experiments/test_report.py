@@ -1,0 +1,66 @@
+import math
+
+import numpy as np
+import pytest
+
+from bathyplan.experiments.report import least_sweep_rate, targets_table
+
+
+def _row(planner, **values):
+    row = {"scenario": "s", "planner": planner, "seeds": 10, "finished_runs": 10,
+           "saving": math.nan, "final_rmse_m": 0.150, "median_t_r_s": math.nan,
+           "median_realtime_factor": math.nan, "median_onboard_realtime_factor": math.nan,
+           "runs_under_sweep_target": 0, "runs_under_calibration_target": 0,
+           "least_within_2sigma": 0.95, "max_rmse_ratio": 1.0}
+    return {**row, **values}
+
+
+def _verdicts(rows):
+    return {line.split(" | ")[0].lstrip("| "): line.rstrip(" |").rsplit(" | ", 1)[1]
+            for line in targets_table(rows, "s")[2:] if line}
+
+
+def test_each_target_is_met_or_missed_by_its_own_figure():
+    rows = [_row("lawnmower"),
+            _row("nonmyopic", saving=0.45, final_rmse_m=0.149, median_t_r_s=0.9,
+                 median_realtime_factor=0.12, median_onboard_realtime_factor=0.08,
+                 runs_under_sweep_target=1),
+            _row("myopic", finished_runs=8, saving=0.5, least_within_2sigma=0.8999,
+                 runs_under_calibration_target=1)]
+    verdicts = _verdicts(rows)
+    assert verdicts["non-myopic reaches the lawn-mower's level on every seed"] == "met"
+    assert verdicts["non-myopic mean saving ≥ 50 %"] == "**missed**"
+    assert verdicts["non-myopic final RMSE no worse than the lawn-mower's"] == "met"
+    assert verdicts["non-myopic median t_r ≤ 1 s"] == "met"
+    assert verdicts["non-myopic median wall / simulated time ≤ 0.1"] == "**missed**"
+    assert verdicts["myopic reaches the level on ≥ 80 % of seeds"] == "met"
+    sweep = "no informative run sweeps < 2 m²/m over 200 m before 90 % coverage"
+    assert verdicts[sweep] == "**missed**"
+    calibration = "every run keeps ≥ 90 % of cells within 2σ at every checkpoint"
+    assert verdicts[calibration] == "**missed**"
+    assert "least 89.99 %" in next(line for line in targets_table(rows, "s")
+                                   if calibration in line)
+    assert verdicts["RMSE(d) ≤ 1.1 × RMSE(0) throughout"] == "met"
+
+
+def test_a_planner_that_never_reaches_the_level_misses_the_saving():
+    rows = [_row("lawnmower"), _row("nonmyopic", finished_runs=0, median_t_r_s=0.5,
+                                    median_realtime_factor=0.05)]
+    verdicts = _verdicts(rows)
+    assert verdicts["non-myopic mean saving ≥ 50 %"] == "**missed**"
+    assert verdicts["non-myopic reaches the lawn-mower's level on every seed"] == "**missed**"
+
+
+def test_no_targets_without_a_lawnmower_to_compare_with():
+    assert targets_table([_row("nonmyopic", saving=0.6)], "s") == []
+
+
+def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
+    d = np.arange(0.0, 1001.0, 50.0)
+    coverage = np.minimum(d / 1000.0, 1.0)  # 1 ha at 10 m^2/m ...
+    coverage[(d > 300) & (d <= 500)] = 0.3  # ... except a 200 m stall
+    coverage = np.maximum.accumulate(coverage)
+    rate = least_sweep_rate({"distance_m": d, "coverage": coverage}, 10_000.0)
+    assert rate == pytest.approx(0.0)
+    assert least_sweep_rate({"distance_m": d, "coverage": d / 1000.0}, 10_000.0) == \
+        pytest.approx(10.0)
