@@ -131,6 +131,11 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["median_onboard_realtime_factor"]) == pytest.approx(
         np.median([s["onboard_realtime_factor"] for s in summaries]))
     assert rows["lawnmower"]["median_t_r_s"] == ""  # the lawn-mower times no plan
+    cpu = [p["timing"]["total_cpu_s"] for f in folders
+           for p in map(json.loads, (f / "plans.jsonl").read_text().splitlines())
+           if p["outcome"] != "initial"]
+    assert float(rows["myopic"]["median_t_r_cpu_s"]) == pytest.approx(np.median(cpu))
+    assert all(0.0 <= c for c in cpu)
     logs = [p["optimiser"] for f in folders
             for p in map(json.loads, (f / "plans.jsonl").read_text().splitlines())
             if "optimiser" in p]

@@ -194,16 +194,21 @@ def _speed(group: list[dict]) -> dict[str, float]:
     recorded before it was)."""
     t_r = [p["timing"]["total_s"] for r in group for p in r["plans"]
            if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
+    cpu = [p["timing"]["total_cpu_s"] for r in group for p in r["plans"]
+           if p.get("outcome") != "initial" and "total_cpu_s" in p.get("timing", {})]
     whole = [r["summary"].get("realtime_factor") for r in group]
     onboard = [r["summary"].get("onboard_realtime_factor") for r in group]
+    whole_cpu = [r["summary"].get("cpu_realtime_factor") for r in group]
 
     def median(values: list) -> float:
         kept = [float(v) for v in values if isinstance(v, int | float)]
         return float(np.median(kept)) if kept and len(kept) == len(values) else float("nan")
 
     return {"median_t_r_s": median(t_r) if t_r else float("nan"),
+            "median_t_r_cpu_s": float(np.median(cpu)) if cpu else float("nan"),
             "median_realtime_factor": median(whole),
-            "median_onboard_realtime_factor": median(onboard)}
+            "median_onboard_realtime_factor": median(onboard),
+            "median_cpu_realtime_factor": median(whole_cpu)}
 
 
 def _optimiser(group: list[dict]) -> dict[str, float]:
@@ -382,11 +387,13 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
             ("non-myopic final RMSE no worse than the lawn-mower's",
              f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m",
              nm["final_rmse_m"] <= lawnmower["final_rmse_m"]),
-            (f"non-myopic median t_r ≤ {T_R_TARGET_S:g} s", f"{nm['median_t_r_s']:.2f} s",
+            (f"non-myopic median t_r ≤ {T_R_TARGET_S:g} s",
+             f"{nm['median_t_r_s']:.2f} s (CPU {_number(nm['median_t_r_cpu_s'], 2)} s)",
              bool(nm["median_t_r_s"] <= T_R_TARGET_S)),
             (f"non-myopic median wall / simulated time ≤ {REALTIME_TARGET:g}",
              f"{nm['median_realtime_factor']:.3f} (onboard "
-             f"{nm['median_onboard_realtime_factor']:.3f})",
+             f"{nm['median_onboard_realtime_factor']:.3f}, CPU "
+             f"{_number(nm['median_cpu_realtime_factor'], 3)})",
              bool(nm["median_realtime_factor"] <= REALTIME_TARGET))]
     if my is not None:
         checks.append((f"myopic reaches the level on ≥ {100 * MYOPIC_REACH_TARGET:.0f} % of "
@@ -473,16 +480,19 @@ def write_report(root: Path) -> Path:
                 f"{_number(row['median_swept_m2_per_m'], 1)} | "
                 f"{_number(row['least_sweep_m2_per_m'], 1)} | "
                 f"{shares} |")
-        lines += ["", "| planner | median t_r (s) | wall / simulated time | onboard (less the "
-                  "metrics and logs) | acquisitions BoTorch retried (failed twice) | heading "
-                  "fit retries per plan |", "| --- | --- | --- | --- | --- | --- |"]
+        lines += ["", "| planner | median t_r (s) | its CPU time (s) | wall / simulated time | "
+                  "onboard (less the metrics and logs) | CPU / simulated time | acquisitions "
+                  "BoTorch retried (failed twice) | heading fit retries per plan |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
             retried = (f"{100 * row['acquisitions_retried']:.1f} % "
                        f"({100 * row['acquisitions_failed_twice']:.1f} %)"
                        if np.isfinite(row["acquisitions_retried"]) else "—")
             lines.append(f"| {row['planner']} | {_number(row['median_t_r_s'], 3)} | "
+                         f"{_number(row['median_t_r_cpu_s'], 3)} | "
                          f"{_number(row['median_realtime_factor'], 3)} | "
-                         f"{_number(row['median_onboard_realtime_factor'], 3)} | {retried} | "
+                         f"{_number(row['median_onboard_realtime_factor'], 3)} | "
+                         f"{_number(row['median_cpu_realtime_factor'], 3)} | {retried} | "
                          f"{_number(row['fit_retries_per_plan'], 2)} |")
         lines += ["", "| planner | least share of cells within 2σ (worst run) | runs with a "
                   f"checkpoint under {100 * CALIBRATION_TARGET:.0f} % | highest RMSE(d) / "
@@ -514,7 +524,9 @@ def write_report(root: Path) -> Path:
               "BoTorch's retries: the share of acquisition optimisations it ran again from new "
               "initial conditions after an L-BFGS-B restart failed, and in brackets the share "
               "that failed again (it then keeps the best point found); '—' for runs made "
-              "before plans recorded them.", ""]
+              "before plans recorded them. CPU times are the process's own (all its threads): on "
+              "a shared machine the wall time also measures what else ran; '—' for runs made "
+              "before they were recorded.", ""]
     report = root / "report.md"
     report.write_text("\n".join(lines))
     return report

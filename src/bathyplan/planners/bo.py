@@ -244,7 +244,7 @@ class _BOPlanner:
             return self._initial_plan(context)
         # Without the beams there is no coverage belief (not an empty one: that would make all
         # surveyed seabed look unseen).
-        t_start = time.perf_counter()
+        t_start, cpu_start = time.perf_counter(), time.process_time()
         self._log = OptimiserLog()
         swept = self._swept if context.beams is not None else None
         timing: dict[str, float] = {}
@@ -325,6 +325,8 @@ class _BOPlanner:
         path = self._edge(start, x, y, heading)
         straight = math.hypot(x - start.x, y - start.y)
         timing["total_s"] = time.perf_counter() - t_start
+        # CPU time beside wall time: on a shared machine the wall time measures the load too.
+        timing["total_cpu_s"] = time.process_time() - cpu_start
         record.update({
             "outcome": outcome, "viewpoint": [round(x, 3), round(y, 3)],
             "heading": round(path.end.yaw, 5), "heading_optimised": layers.get("heading") == "ok",

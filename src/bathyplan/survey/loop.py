@@ -82,6 +82,8 @@ class SurveyResult:
         coverage: final share of area cells swept by a swath.
         end_reason: ``"pattern complete"`` or ``"budget reached"``.
         wall_time: seconds the simulation took.
+        cpu_time: CPU seconds this process spent on it (all its threads): on a shared machine,
+            what the work cost whatever else ran beside it.
         wall_times: where they went, s: ``planning`` (the planner's calls), ``training`` (the
             map's training steps) and ``observers`` (metrics against the ground truth,
             checkpoints, logs: work a vehicle would not do); the rest is the simulated
@@ -97,6 +99,7 @@ class SurveyResult:
     coverage: float
     end_reason: str
     wall_time: float
+    cpu_time: float
     wall_times: dict[str, float] = field(default_factory=dict)
     coverage_grid: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0), bool))
 
@@ -225,7 +228,7 @@ class SurveyLoop:
 
     def run(self) -> SurveyResult:
         """Fly until the planner has no more paths or the budget is spent."""
-        wall_start = time.perf_counter()
+        wall_start, cpu_start = time.perf_counter(), time.process_time()
         try:
             end_reason = self._fly()
         finally:
@@ -238,7 +241,7 @@ class SurveyLoop:
             paths=self.paths, distance=self.distance, duration=self.pings * self.dt,
             coverage=coverage.fraction, end_reason=end_reason,
             wall_time=time.perf_counter() - wall_start, wall_times=dict(self.wall_times),
-            coverage_grid=coverage.covered & coverage.area_mask)
+            cpu_time=time.process_time() - cpu_start, coverage_grid=coverage.covered & coverage.area_mask)
 
     def _fly(self) -> str:
         cfg = self.config.survey

@@ -84,6 +84,9 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
         "wall_time_s": round(result.wall_time, 3),
         "realtime_factor": round(result.wall_time / result.duration, 5) if result.duration else None,
         "wall_times_s": {name: round(t, 3) for name, t in result.wall_times.items()},
+        "cpu_time_s": round(result.cpu_time, 3),
+        "cpu_realtime_factor": round(result.cpu_time / result.duration, 5)
+        if result.duration else None,
         "onboard_realtime_factor": round(
             (result.wall_time - result.wall_times.get("observers", 0.0)) / result.duration, 5)
         if result.duration else None,
