@@ -31,6 +31,14 @@ def test_botorch_retries_are_counted_and_other_warnings_pass_on():
                             "fit_retries": 0}
 
 
+def test_an_optimisation_that_raises_is_still_counted():
+    log = OptimiserLog()
+    with pytest.raises(RuntimeError, match="diverged"), log.acquisition():
+        _botorch_retry(second_try_fails=True)
+        raise RuntimeError("diverged")
+    assert (log.acquisitions, log.retried, log.failed_twice) == (1, 1, 1)
+
+
 def test_failed_fitting_attempts_are_counted_and_not_shown():
     log = OptimiserLog()
     with warnings.catch_warnings():

@@ -65,24 +65,30 @@ class OptimiserLog:
     def acquisition(self) -> Iterator[None]:
         """Count one acquisition optimisation and the retries BoTorch warns of inside it;
         other warnings pass on unchanged."""
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            yield
-        self.acquisitions += 1
-        messages = [str(w.message) for w in caught]
-        self.retried += any(m.startswith(_RETRIED) for m in messages)
-        self.failed_twice += any(m.startswith(_FAILED_TWICE) for m in messages)
-        _pass_on(w for w, m in zip(caught, messages, strict=True)
-                 if not m.startswith((_RETRIED, _FAILED_TWICE)))
+        caught: list[warnings.WarningMessage] = []
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                yield
+        finally:  # also when the optimisation raises: its retries happened all the same
+            self.acquisitions += 1
+            messages = [str(w.message) for w in caught]
+            self.retried += any(m.startswith(_RETRIED) for m in messages)
+            self.failed_twice += any(m.startswith(_FAILED_TWICE) for m in messages)
+            _pass_on(w for w, m in zip(caught, messages, strict=True)
+                     if not m.startswith((_RETRIED, _FAILED_TWICE)))
 
     @contextmanager
     def fit(self) -> Iterator[None]:
         """Count the failed attempts of a GP fit; its other warnings (input scaling notes on
         a GP of headings in radians) are not shown."""
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            yield
-        self.fit_retries += sum(issubclass(w.category, OptimizationWarning) for w in caught)
+        caught: list[warnings.WarningMessage] = []
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                yield
+        finally:
+            self.fit_retries += sum(issubclass(w.category, OptimizationWarning) for w in caught)
 
     def record(self) -> dict[str, int]:
         """The counts, for the plan's record."""
