@@ -1,6 +1,6 @@
 """Planner benchmark: the paper's Table II on this machine, and conditioning fast vs slow.
 
-A map is trained on the first ``--warmup`` metres of the sh2007-5ha lawn-mower (the paper's
+A map is trained on the first ``--warmup`` metres of the ``--scenario`` lawn-mower (the paper's
 parameters: 250 inducing points, M = 1024). The non-myopic planner (depth 2, q = 3, beta 100,
 c 12, gamma 0.9) then plans ``--plans`` times from poses spread over the area, with no deadline,
 and the median and spread of each component are printed: optimise q candidates (all qUCB
@@ -17,6 +17,11 @@ With ``--objectives ucb,variance`` the same poses are planned with each path-val
 (``[bo] objective``) in turn, and each one's median t_r is printed as a ratio of the first's.
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
+        [--scenario sh2007-5ha]
+
+Plans cost more later in a survey and on larger areas than after a short warm-up on 5 ha: in
+campaign-v6 the median sh2007-10ha plan took 1.1-1.2 s of CPU. ``--scenario sh2007-10ha
+--warmup 3000`` measures that case.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import numpy as np
 import torch
 
 from bathyplan.config import RunConfig
-from bathyplan.errors import ConfigError
+from bathyplan.errors import BathyplanError, ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.value import swath_points
@@ -55,7 +60,7 @@ def _table_two(planner, posterior, scenario, plans: int, objective: str) -> floa
     rng = np.random.default_rng(1)
     x0, y0, x1, y1 = scenario.area.bounds
     parts: dict[str, list[float]] = {"optimise_q_s": [], "condition_q_s": [], "heading_s": [],
-                                     "total_s": []}
+                                     "total_s": [], "total_cpu_s": []}
     outcomes = []
     for k in range(plans):
         start = Pose(float(rng.uniform(x0 + 20, x1 - 20)), float(rng.uniform(y0 + 20, y1 - 20)),
@@ -68,7 +73,8 @@ def _table_two(planner, posterior, scenario, plans: int, objective: str) -> floa
     print(f"Table II on this machine, objective {objective} ({plans} plans, depth 2, q = 3, "
           f"full trees: {outcomes.count('full tree')}/{plans}):")
     labels = {"optimise_q_s": "optimise q candidates", "condition_q_s": "condition q maps",
-              "heading_s": "optimise heading", "total_s": "whole iteration t_r"}
+              "heading_s": "optimise heading", "total_s": "whole iteration t_r",
+              "total_cpu_s": "its CPU time"}
     for name, label in labels.items():
         print(f"    {label:<24}{_spread(parts[name])}")
     median = statistics.median(parts["total_s"])
@@ -81,6 +87,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plans", type=int, default=20)
     parser.add_argument("--warmup", type=float, default=600.0)
+    parser.add_argument("--scenario", default="sh2007-5ha")
     parser.add_argument("--slow-steps", type=int, default=3000)
     parser.add_argument("--slow-lr", type=float, default=0.05)
     parser.add_argument("--real-beams", type=int, default=2000)
@@ -94,7 +101,10 @@ def main() -> None:
     except ConfigError as exc:
         parser.error(str(exc))
 
-    scenario = load_scenario("sh2007-5ha")
+    try:
+        scenario = load_scenario(args.scenario)
+    except BathyplanError as exc:
+        parser.error(str(exc))
     config = RunConfig().replace("survey", budget=args.warmup)
     online = scenario_map(scenario, MapConfig(device=args.device), seed=0)
     mapper = SurveyMapper(scenario, online, MetricsConfig(interval=1e9, stride=8))
