@@ -11,6 +11,7 @@ def _row(planner, **values):
            "saving": math.nan, "final_rmse_m": 0.150, "median_t_r_s": math.nan,
            "median_t_r_cpu_s": math.nan, "median_realtime_factor": math.nan,
            "median_onboard_realtime_factor": math.nan, "median_cpu_realtime_factor": math.nan,
+           "runs_with_cpu_times": 0,
            "runs_under_sweep_target": 0, "runs_under_calibration_target": 0,
            "least_within_2sigma": 0.95, "max_rmse_ratio": 1.0}
     return {**row, **values}

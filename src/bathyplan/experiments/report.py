@@ -206,6 +206,8 @@ def _speed(group: list[dict]) -> dict[str, float]:
 
     return {"median_t_r_s": median(t_r) if t_r else float("nan"),
             "median_t_r_cpu_s": float(np.median(cpu)) if cpu else float("nan"),
+            "runs_with_cpu_times": sum(
+                any("total_cpu_s" in p.get("timing", {}) for p in r["plans"]) for r in group),
             "median_realtime_factor": median(whole),
             "median_onboard_realtime_factor": median(onboard),
             "median_cpu_realtime_factor": median(whole_cpu)}
@@ -388,7 +390,8 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
              f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m",
              nm["final_rmse_m"] <= lawnmower["final_rmse_m"]),
             (f"non-myopic median t_r ≤ {T_R_TARGET_S:g} s",
-             f"{nm['median_t_r_s']:.2f} s (CPU {_number(nm['median_t_r_cpu_s'], 2)} s)",
+             f"{nm['median_t_r_s']:.2f} s (CPU {_number(nm['median_t_r_cpu_s'], 2)} s, over "
+             f"the {nm['runs_with_cpu_times']} runs that recorded it)",
              bool(nm["median_t_r_s"] <= T_R_TARGET_S)),
             (f"non-myopic median wall / simulated time ≤ {REALTIME_TARGET:g}",
              f"{nm['median_realtime_factor']:.3f} (onboard "
