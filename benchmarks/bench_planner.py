@@ -19,9 +19,10 @@ With ``--objectives ucb,variance`` the same poses are planned with each path-val
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
         [--scenario sh2007-5ha]
 
-Plans cost more later in a survey and on larger areas than after a short warm-up on 5 ha: in
-campaign-v6 the median sh2007-10ha plan took 1.1-1.2 s of CPU. ``--scenario sh2007-10ha
---warmup 3000`` measures that case.
+The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
+relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
+later in a survey and on larger areas than after a short warm-up on 5 ha: ``--scenario
+sh2007-10ha --warmup 3000`` measures that case.
 """
 
 from __future__ import annotations
@@ -54,9 +55,10 @@ def _spread(values: list[float]) -> str:
             f"mean {np.mean(values):.3f} ± {np.std(values):.3f})")
 
 
-def _table_two(planner, posterior, scenario, plans: int, objective: str) -> float:
-    """Plan ``plans`` times from poses spread over the area (the same poses for every call);
-    print each component's spread and return the median t_r."""
+def _table_two(planner, posterior, scenario, plans: int, objective: str, beams) -> float:
+    """Plan ``plans`` times from poses spread over the area (the same poses for every call),
+    with the warm-up's ``beams`` (the planner's coverage belief, as in a survey; ``None``:
+    without one); print each component's spread and return the median t_r."""
     rng = np.random.default_rng(1)
     x0, y0, x1, y1 = scenario.area.bounds
     parts: dict[str, list[float]] = {"optimise_q_s": [], "condition_q_s": [], "heading_s": [],
@@ -66,7 +68,7 @@ def _table_two(planner, posterior, scenario, plans: int, objective: str) -> floa
         start = Pose(float(rng.uniform(x0 + 20, x1 - 20)), float(rng.uniform(y0 + 20, y1 - 20)),
                      float(rng.uniform(-math.pi, math.pi)))
         plan = planner.plan(PlanningContext(start, scenario.area, 0.0, 0.0, math.inf,
-                                            map=posterior, plan_index=k))
+                                            map=posterior, plan_index=k, beams=beams))
         outcomes.append(plan.record["outcome"])
         for name in parts:
             parts[name].append(plan.record["timing"].get(name, 0.0))
@@ -88,6 +90,9 @@ def main() -> None:
     parser.add_argument("--plans", type=int, default=20)
     parser.add_argument("--warmup", type=float, default=600.0)
     parser.add_argument("--scenario", default="sh2007-5ha")
+    parser.add_argument("--no-beams", action="store_true",
+                        help="plan without the warm-up's beams (no coverage belief), as the "
+                             "benchmark did before 2026-12-15")
     parser.add_argument("--slow-steps", type=int, default=3000)
     parser.add_argument("--slow-lr", type=float, default=0.05)
     parser.add_argument("--real-beams", type=int, default=2000)
@@ -108,8 +113,10 @@ def main() -> None:
     config = RunConfig().replace("survey", budget=args.warmup)
     online = scenario_map(scenario, MapConfig(device=args.device), seed=0)
     mapper = SurveyMapper(scenario, online, MetricsConfig(interval=1e9, stride=8))
-    run_survey(scenario, LiveSession(scenario.area, make_planner("lawnmower", scenario, config),
-                                     online), config, observers=[mapper])
+    warmup = run_survey(scenario, LiveSession(scenario.area,
+                                              make_planner("lawnmower", scenario, config), online),
+                        config, observers=[mapper])
+    beams = None if args.no_beams else warmup.beams
     posterior = online.snapshot()
     planner = make_planner("nonmyopic", scenario, config)
     medians = {}
@@ -118,7 +125,8 @@ def main() -> None:
             chosen = make_planner("nonmyopic", scenario, config.replace("bo", objective=objective))
         except ConfigError as exc:
             parser.error(str(exc))
-        medians[objective] = _table_two(chosen, posterior, scenario, args.plans, objective)
+        medians[objective] = _table_two(chosen, posterior, scenario, args.plans, objective,
+                                        beams)
     baseline = next(iter(medians))
     for objective, median in list(medians.items())[1:]:
         print(f"    objective {objective}: median t_r {median:.2f} s, "
