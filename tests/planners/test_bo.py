@@ -143,7 +143,8 @@ def test_botorch_retries_are_counted_per_plan_and_per_run(tmp_path, monkeypatch)
     plans = _plans(out)[1:]
     # The root's myopic optimum, then one qUCB optimisation per expanded node.
     assert all(p["optimiser"]["retried"] == p["optimiser"]["acquisitions"] >= 2 for p in plans)
-    assert all(p["optimiser"]["failed_twice"] == 0 for p in plans)
+    # A second failure is BoTorch's own (the injected warning is only the first).
+    assert all(0 <= p["optimiser"]["failed_twice"] <= p["optimiser"]["retried"] for p in plans)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["optimiser"]["retried"] == sum(p["optimiser"]["retried"] for p in plans)
 
