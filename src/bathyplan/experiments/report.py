@@ -390,8 +390,8 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
              f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m",
              nm["final_rmse_m"] <= lawnmower["final_rmse_m"]),
             (f"non-myopic median t_r ≤ {T_R_TARGET_S:g} s",
-             f"{nm['median_t_r_s']:.2f} s (CPU {_number(nm['median_t_r_cpu_s'], 2)} s, over "
-             f"the {nm['runs_with_cpu_times']} runs that recorded it)",
+             f"{nm['median_t_r_s']:.2f} s (CPU {_number(nm['median_t_r_cpu_s'], 2)} s, "
+             f"recorded in {nm['runs_with_cpu_times']} of {nm['seeds']} runs)",
              bool(nm["median_t_r_s"] <= T_R_TARGET_S)),
             (f"non-myopic median wall / simulated time ≤ {REALTIME_TARGET:g}",
              f"{nm['median_realtime_factor']:.3f} (onboard "
