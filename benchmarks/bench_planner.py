@@ -14,10 +14,11 @@ maximised over q by Adam, hyperparameters and inducing points frozen, as a retra
 and prints the time of each and the largest difference of posterior mean and sigma over the area.
 
 With ``--objectives ucb,variance`` the same poses are planned with each path-value objective
-(``[bo] objective``) in turn, and each one's median t_r is printed as a ratio of the first's.
+(``[bo] objective``) in turn, and each one's median t_r is printed as a ratio of the first's;
+each ``--variant "key=value, ..."`` (``[bo]`` settings in TOML syntax) adds one more planner.
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
-        [--scenario sh2007-5ha]
+        [--scenario sh2007-5ha] [--variant "frontier_in_batch = true"]
 
 The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
 relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
@@ -31,6 +32,7 @@ import argparse
 import math
 import statistics
 import time
+import tomllib
 
 import numpy as np
 import torch
@@ -55,7 +57,7 @@ def _spread(values: list[float]) -> str:
             f"mean {np.mean(values):.3f} ± {np.std(values):.3f})")
 
 
-def _table_two(planner, posterior, scenario, plans: int, objective: str, beams) -> float:
+def _table_two(planner, posterior, scenario, plans: int, label: str, beams) -> float:
     """Plan ``plans`` times from poses spread over the area (the same poses for every call),
     with the warm-up's ``beams`` (the planner's coverage belief, as in a survey; ``None``:
     without one); print each component's spread and return the median t_r."""
@@ -72,7 +74,7 @@ def _table_two(planner, posterior, scenario, plans: int, objective: str, beams) 
         outcomes.append(plan.record["outcome"])
         for name in parts:
             parts[name].append(plan.record["timing"].get(name, 0.0))
-    print(f"Table II on this machine, objective {objective} ({plans} plans, depth 2, q = 3, "
+    print(f"Table II on this machine, {label} ({plans} plans, depth 2, q = 3, "
           f"full trees: {outcomes.count('full tree')}/{plans}):")
     labels = {"optimise_q_s": "optimise q candidates", "condition_q_s": "condition q maps",
               "heading_s": "optimise heading", "total_s": "whole iteration t_r",
@@ -100,7 +102,14 @@ def main() -> None:
     parser.add_argument("--objectives", default="ucb",
                         help="path-value objectives to time on the same poses, the first the "
                              "baseline (e.g. ucb,variance)")
+    parser.add_argument("--variant", action="append", default=[],
+                        help="[bo] settings of one more planner to time on the same poses, in "
+                             "TOML syntax (e.g. 'frontier_in_batch = true'); repeatable")
     args = parser.parse_args()
+    try:
+        variants = {text: tomllib.loads(text.replace(",", "\n")) for text in args.variant}
+    except tomllib.TOMLDecodeError as exc:
+        parser.error(f"--variant: {exc}")
     try:
         MapConfig(device=args.device)  # a device that is not there: one line, before any work
     except ConfigError as exc:
@@ -119,18 +128,19 @@ def main() -> None:
     beams = None if args.no_beams else warmup.beams
     posterior = online.snapshot()
     planner = make_planner("nonmyopic", scenario, config)
+    settings = {f"objective {name}": {"objective": name} for name in args.objectives.split(",")}
+    settings.update(variants)
     medians = {}
-    for objective in args.objectives.split(","):
+    for label, overrides in settings.items():
         try:
-            chosen = make_planner("nonmyopic", scenario, config.replace("bo", objective=objective))
+            chosen = make_planner("nonmyopic", scenario, config.replace("bo", **overrides))
         except ConfigError as exc:
-            parser.error(str(exc))
-        medians[objective] = _table_two(chosen, posterior, scenario, args.plans, objective,
-                                        beams)
+            parser.error(f"{label}: {exc}")
+        medians[label] = _table_two(chosen, posterior, scenario, args.plans, label, beams)
     baseline = next(iter(medians))
-    for objective, median in list(medians.items())[1:]:
-        print(f"    objective {objective}: median t_r {median:.2f} s, "
-              f"{median / medians[baseline]:.2f}x the {baseline} objective's")
+    for label, median in list(medians.items())[1:]:
+        print(f"    {label}: median t_r {median:.2f} s, {median / medians[baseline]:.2f}x "
+              f"the {baseline}'s")
 
     # Conditioning: closed form against the slow way on the same data. The map's kernel and
     # inducing points, q reset to the prior; data: real beams of the warm-up plus MBES beams

@@ -266,3 +266,26 @@ def test_the_frontier_sees_unswept_seabed_between_the_search_region_and_the_area
         assert np.all(points[:, 1] <= region_top + 1e-9)  # viewpoints stay in the region
         found[to_edge] = np.any((points[:, 1] == pytest.approx(region_top)) & (points[:, 0] < mid))
     assert found == {False: False, True: True}
+
+
+@pytest.mark.parametrize("in_batch", [False, True])
+def test_frontier_points_join_the_batch_of_q_children_when_asked(in_batch):
+    """``frontier_in_batch``: a node has q children, the frontier points among them and qUCB's
+    the rest (as in the paper's tree); otherwise q qUCB children plus the frontier points."""
+    scenario, posterior, beams = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    config = dataclasses.replace(FAST_BO, frontier_in_batch=in_batch)
+    planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0,
+                                  config, seed=0)
+    swept = SweptCells.for_area(scenario.area, config.coverage_cell)
+    swept.add(beams.field("x"), beams.field("y"))
+    belief = bo.Belief(posterior, swept)
+    start = bo.Pose(0.5 * (x0 + x1) - 40.0, y0 + 100.0, math.pi / 2)
+    frontier = planner._frontier(belief, start)
+    assert len(frontier) >= 1
+    children = planner._expand(bo.Node(start, 0, belief=belief)).poses
+    xy = np.array([[p.x, p.y] for p in children])
+    assert len(children) == (config.q if in_batch else config.q + len(frontier))
+    for point in frontier:
+        assert np.hypot(*(xy - point).T).min() < 1e-9
+    assert (np.hypot(xy[:, 0] - start.x, xy[:, 1] - start.y) >= planner.exclusion_radius).all()

@@ -75,9 +75,10 @@ def optimise_ucb(
     posterior: MapPosterior, bounds: np.ndarray, beta: float, q: int, seed: int,
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
     exclude: tuple[float, float, float] | None = None, mean_term: str = "none",
-    log: OptimiserLog | None = None,
+    log: OptimiserLog | None = None, pending: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Maximise UCB (q = 1, analytic) or qUCB (q > 1, Monte Carlo) over a box.
+    """Maximise UCB (q = 1, analytic) or qUCB (q > 1, or any q beside pending points, Monte
+    Carlo) over a box.
 
     Args:
         bounds: [[x_min, y_min], [x_max, y_max]] in local metres.
@@ -86,6 +87,8 @@ def optimise_ucb(
             still leaves inside it are dropped.
         mean_term: the UCB's mean term (:data:`~bathyplan.planners.settings.MEAN_TERMS`).
         log: counts the optimisation and BoTorch's retries of it.
+        pending: (k, 2) points already in the batch: the q new ones are optimised jointly with
+            them (BoTorch's ``X_pending``), so they go where those points leave value.
 
     Returns:
         (k, 2) candidates, k <= q (points inside the excluded disc dropped), and the
@@ -96,11 +99,14 @@ def optimise_ucb(
     """
     model = PosteriorModel(posterior, mean_term=mean_term)
     acquisition: AcquisitionFunction
-    if q == 1:
+    has_pending = pending is not None and len(pending) > 0
+    if q == 1 and not has_pending:
         acquisition = UpperConfidenceBound(model, beta=beta)
     else:
         sampler = SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed)
-        acquisition = qUpperConfidenceBound(model, beta=beta, sampler=sampler)
+        acquisition = qUpperConfidenceBound(
+            model, beta=beta, sampler=sampler,
+            X_pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
     if exclude is not None:
         # Worth more than any UCB gain: at the disc's centre a point loses 2 (1 + sqrt(beta)).
         acquisition = PenalizedAcquisitionFunction(

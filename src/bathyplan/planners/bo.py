@@ -10,7 +10,10 @@ edge is valued with the best of ``edge_headings`` arrival headings, which become
 and layer 2 starts its design from that heading, so the flown path is worth at least what the tree
 valued. The root searches the whole area (``root_whole_area``), and every node's candidates
 include the nearest point of maximal sigma in the whole area and the nearest centre of the
-densest unseen seabed, so no horizon box hides unmapped seabed.
+densest unseen seabed, so no horizon box hides unmapped seabed. By default they are added to
+the q qUCB points (q + 2 children per node); with ``frontier_in_batch`` they take two of the q
+places and qUCB fills the rest beside them, a tree of the paper's size (docs/design.md,
+"Planners").
 
 Coverage (``unswept_as_unseen``): the planners keep a :class:`~bathyplan.planners.swept.SweptCells`
 belief from the beams recorded so far (at their estimated positions), extended along each tree
@@ -374,12 +377,19 @@ class _BOPlanner:
         belief: Belief = node.belief
         c = self.config
         root = node.depth == 0
+        frontier = self._frontier(belief, node.pose) if c.root_whole_area else np.zeros((0, 2))
+        # In the batch, the frontier points take up to q - 1 of the q children, and qUCB places
+        # the rest beside them; otherwise the q qUCB points come first and the frontier is added.
+        in_batch = c.frontier_in_batch and len(frontier) > 0
+        if in_batch:
+            frontier = frontier[:c.q - 1]
         candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),
-                                     c.beta, c.q, self._seed(), c.num_restarts, c.raw_samples,
-                                     c.maxiter, c.mc_samples, exclude=self._exclusion(node.pose),
-                                     mean_term=c.mean_term, log=self._log)
-        if c.root_whole_area:
-            candidates = np.vstack([candidates, self._frontier(belief, node.pose)])
+                                     c.beta, c.q - len(frontier) if in_batch else c.q,
+                                     self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
+                                     c.mc_samples, exclude=self._exclusion(node.pose),
+                                     mean_term=c.mean_term, log=self._log,
+                                     pending=frontier if in_batch else None)
+        candidates = np.vstack([frontier, candidates] if in_batch else [candidates, frontier])
         if len(candidates) == 0:
             return Expansion([], np.zeros(0), np.zeros(0))
         poses, values = self._best_edges(belief, node.pose, candidates)

@@ -34,6 +34,10 @@ class BOConfig:
             sigma and the nearest centre of the densest unseen seabed.
         frontier_to_area_edge: the frontier search sees the whole area up to its edge, not only
             the search region (see ``_BOPlanner._frontier``; docs/design.md, "Planners").
+        frontier_in_batch: the frontier points are part of each node's batch of q children
+            (qUCB optimises the other q - k beside them, BoTorch's ``X_pending``), so a node has
+            q children as in the paper; otherwise they are added to the q qUCB points
+            (q + 2 children). Needs ``root_whole_area``.
         unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
             least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
         unswept_sigma: with ``unswept_as_unseen``, what an unswept cell's relative sigma is
@@ -75,6 +79,7 @@ class BOConfig:
     horizon_radius: float = 60.0
     root_whole_area: bool = True
     frontier_to_area_edge: bool = True
+    frontier_in_batch: bool = False
     unswept_as_unseen: bool = True
     unswept_sigma: str = "relief"
     unswept_prior_mean: bool = True
