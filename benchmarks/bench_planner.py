@@ -18,7 +18,7 @@ With ``--objectives ucb,variance`` the same poses are planned with each path-val
 each ``--variant "key=value, ..."`` (``[bo]`` settings in TOML syntax) adds one more planner.
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
-        [--scenario sh2007-5ha] [--variant "frontier_in_batch = true"]
+        [--scenario sh2007-5ha] [--variant 'frontier_in_batch = "always"']
 
 The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
 relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
@@ -104,7 +104,7 @@ def main() -> None:
                              "baseline (e.g. ucb,variance)")
     parser.add_argument("--variant", action="append", default=[],
                         help="[bo] settings of one more planner to time on the same poses, in "
-                             "TOML syntax (e.g. 'frontier_in_batch = true'); repeatable")
+                             "TOML syntax (e.g. 'frontier_in_batch = \"always\"'); repeatable")
     args = parser.parse_args()
     try:
         variants = {text: tomllib.loads(text.replace(",", "\n")) for text in args.variant}

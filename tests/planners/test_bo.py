@@ -13,7 +13,7 @@ from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.failsafe import PlanningFailure
-from bathyplan.planners.settings import UNSWEPT_SIGMAS, BOConfig
+from bathyplan.planners.settings import FRONTIER_IN_BATCH, UNSWEPT_SIGMAS, BOConfig
 from bathyplan.planners.swept import SweptCells
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
@@ -268,13 +268,16 @@ def test_the_frontier_sees_unswept_seabed_between_the_search_region_and_the_area
     assert found == {False: False, True: True}
 
 
-@pytest.mark.parametrize("in_batch", [False, True])
-def test_frontier_points_join_the_batch_of_q_children_when_asked(in_batch):
-    """``frontier_in_batch``: a node has q children, the frontier points among them and qUCB's
-    the rest (as in the paper's tree); otherwise q qUCB children plus the frontier points."""
+@pytest.mark.parametrize("depth", [0, 1])
+@pytest.mark.parametrize("where", FRONTIER_IN_BATCH)
+def test_frontier_points_join_the_batch_of_q_children_where_asked(where, depth):
+    """``frontier_in_batch``: where it applies, a node has q children, the frontier points among
+    them and qUCB's the rest (as in the paper's tree); elsewhere q qUCB children plus the
+    frontier points."""
     scenario, posterior, beams = _half_surveyed_posterior()
     x0, y0, x1, _ = scenario.area.bounds
-    config = dataclasses.replace(FAST_BO, frontier_in_batch=in_batch)
+    config = dataclasses.replace(FAST_BO, frontier_in_batch=where)
+    in_batch = where == "always" or (where == "below_root" and depth > 0)
     planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0,
                                   config, seed=0)
     swept = SweptCells.for_area(scenario.area, config.coverage_cell)
@@ -283,7 +286,7 @@ def test_frontier_points_join_the_batch_of_q_children_when_asked(in_batch):
     start = bo.Pose(0.5 * (x0 + x1) - 40.0, y0 + 100.0, math.pi / 2)
     frontier = planner._frontier(belief, start)
     assert len(frontier) >= 1
-    children = planner._expand(bo.Node(start, 0, belief=belief)).poses
+    children = planner._expand(bo.Node(start, depth, belief=belief)).poses
     xy = np.array([[p.x, p.y] for p in children])
     assert len(children) == (config.q if in_batch else config.q + len(frontier))
     for point in frontier:

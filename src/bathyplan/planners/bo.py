@@ -12,7 +12,7 @@ valued. The root searches the whole area (``root_whole_area``), and every node's
 include the nearest point of maximal sigma in the whole area and the nearest centre of the
 densest unseen seabed, so no horizon box hides unmapped seabed. By default they are added to
 the q qUCB points (q + 2 children per node); with ``frontier_in_batch`` they take two of the q
-places and qUCB fills the rest beside them, a tree of the paper's size (docs/design.md,
+places, below the root or at every node, and qUCB fills the rest beside them (docs/design.md,
 "Planners").
 
 Coverage (``unswept_as_unseen``): the planners keep a :class:`~bathyplan.planners.swept.SweptCells`
@@ -380,7 +380,8 @@ class _BOPlanner:
         frontier = self._frontier(belief, node.pose) if c.root_whole_area else np.zeros((0, 2))
         # In the batch, the frontier points take up to q - 1 of the q children, and qUCB places
         # the rest beside them; otherwise the q qUCB points come first and the frontier is added.
-        in_batch = c.frontier_in_batch and len(frontier) > 0
+        in_batch = len(frontier) > 0 and (c.frontier_in_batch == "always" or (
+            c.frontier_in_batch == "below_root" and not root))
         if in_batch:
             frontier = frontier[:c.q - 1]
         candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),

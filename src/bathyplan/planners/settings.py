@@ -10,6 +10,11 @@ MEAN_TERMS = ("signed", "absolute", "none")
 """The UCB's mean term: the anomaly as the paper has it (``signed``: shallow seabed scores higher,
 deep seabed lower), its absolute value (a pit counts as much as a bank), or none (sigma alone)."""
 
+FRONTIER_IN_BATCH = ("never", "below_root", "always")
+"""Where the frontier points take places in a node's batch of q children: at no node (they are
+added to the q qUCB points), at the nodes below the root (the root keeps all its candidates;
+the look-ahead is cheaper), or at every node (a tree of the paper's size)."""
+
 UNSWEPT_SIGMAS = ("relief", "unseen", "slope")
 """What seabed no beam has reached is valued at: unseen seabed, more beside steep seabed
 (``relief``); unseen seabed, relative sigma 1 (``unseen``); the slope floor (``slope``). See
@@ -34,10 +39,11 @@ class BOConfig:
             sigma and the nearest centre of the densest unseen seabed.
         frontier_to_area_edge: the frontier search sees the whole area up to its edge, not only
             the search region (see ``_BOPlanner._frontier``; docs/design.md, "Planners").
-        frontier_in_batch: the frontier points are part of each node's batch of q children
-            (qUCB optimises the other q - k beside them, BoTorch's ``X_pending``), so a node has
-            q children as in the paper; otherwise they are added to the q qUCB points
-            (q + 2 children). Needs ``root_whole_area``.
+        frontier_in_batch: at which nodes the frontier points are part of the batch of q
+            children, qUCB optimising the other q - k beside them (BoTorch's ``X_pending``):
+            ``never`` (the default: q + 2 children per node), ``below_root`` or ``always`` (q
+            children per node, as in the paper); see :data:`FRONTIER_IN_BATCH`. Needs
+            ``root_whole_area``.
         unswept_as_unseen: seabed no beam has reached is valued as unseen (relative sigma at
             least 1), whatever the map interpolates there (see :mod:`bathyplan.planners.swept`).
         unswept_sigma: with ``unswept_as_unseen``, what an unswept cell's relative sigma is
@@ -79,7 +85,7 @@ class BOConfig:
     horizon_radius: float = 60.0
     root_whole_area: bool = True
     frontier_to_area_edge: bool = True
-    frontier_in_batch: bool = False
+    frontier_in_batch: str = "never"
     unswept_as_unseen: bool = True
     unswept_sigma: str = "relief"
     unswept_prior_mean: bool = True
@@ -122,6 +128,9 @@ class BOConfig:
         if self.mean_term not in MEAN_TERMS:
             raise ConfigError(f"BOConfig.mean_term must be one of {MEAN_TERMS}, got "
                               f"{self.mean_term!r}")
+        if self.frontier_in_batch not in FRONTIER_IN_BATCH:
+            raise ConfigError(f"BOConfig.frontier_in_batch must be one of {FRONTIER_IN_BATCH}, "
+                              f"got {self.frontier_in_batch!r}")
         if self.unswept_sigma not in UNSWEPT_SIGMAS:
             raise ConfigError(f"BOConfig.unswept_sigma must be one of {UNSWEPT_SIGMAS}, got "
                               f"{self.unswept_sigma!r}")
