@@ -9,6 +9,7 @@ from linear_operator.utils.errors import NotPSDError
 
 import bathyplan.planners.bo as bo
 from bathyplan.config import RunConfig
+from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import PlanningContext
@@ -292,3 +293,8 @@ def test_frontier_points_join_the_batch_of_q_children_where_asked(where, depth):
     for point in frontier:
         assert np.hypot(*(xy - point).T).min() < 1e-9
     assert (np.hypot(xy[:, 0] - start.x, xy[:, 1] - start.y) >= planner.exclusion_radius).all()
+
+
+def test_an_unknown_frontier_in_batch_value_is_refused():
+    with pytest.raises(ConfigError, match="frontier_in_batch"):
+        BOConfig(frontier_in_batch=True)
