@@ -379,18 +379,17 @@ class _BOPlanner:
         root = node.depth == 0
         frontier = self._frontier(belief, node.pose) if c.root_whole_area else np.zeros((0, 2))
         # In the batch, the frontier points take up to q - 1 of the q children, and qUCB places
-        # the rest beside them; otherwise the q qUCB points come first and the frontier is added.
-        in_batch = len(frontier) > 0 and (c.frontier_in_batch == "always" or (
-            c.frontier_in_batch == "below_root" and not root))
-        if in_batch:
-            frontier = frontier[:c.q - 1]
+        # the rest beside them; otherwise they are added after the q qUCB points.
+        in_batch = c.frontier_in_batch == "always" or (
+            c.frontier_in_batch == "below_root" and not root)
+        pending = frontier[:c.q - 1] if in_batch else frontier[:0]
+        added = frontier[:0] if in_batch else frontier
         candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),
-                                     c.beta, c.q - len(frontier) if in_batch else c.q,
-                                     self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
-                                     c.mc_samples, exclude=self._exclusion(node.pose),
-                                     mean_term=c.mean_term, log=self._log,
-                                     pending=frontier if in_batch else None)
-        candidates = np.vstack([frontier, candidates] if in_batch else [candidates, frontier])
+                                     c.beta, c.q - len(pending), self._seed(), c.num_restarts,
+                                     c.raw_samples, c.maxiter, c.mc_samples,
+                                     exclude=self._exclusion(node.pose), mean_term=c.mean_term,
+                                     log=self._log, pending=pending)
+        candidates = np.vstack([pending, candidates, added])
         if len(candidates) == 0:
             return Expansion([], np.zeros(0), np.zeros(0))
         poses, values = self._best_edges(belief, node.pose, candidates)
