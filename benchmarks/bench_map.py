@@ -1,7 +1,8 @@
 """SVGP-UI map benchmark (paper parameters: 250 inducing points, M = 1024).
 
 (a) milliseconds per training step, with uncertain inputs and, as baseline, deterministic inputs;
-(b) prediction time for 10^6 points: ours against GPyTorch's own posterior (baseline), same map;
+(b) prediction time for 10^6 points: ours against GPyTorch's own posterior (baseline), same map,
+    and in the device's batches against batches of 65,536 (the default before 2026-12-16);
 (c) the whole lawn-mower surveys of sh2007-5ha and sh2007-10ha with the online map, this checkout
     against a baseline commit (``--baseline-ref``, default the map before the depth prior, run
     from a git worktree in the same benchmark): final RMSE, inducing points inside the area,
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import os
 import statistics
@@ -35,7 +37,7 @@ import torch
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.map.svgp import MapConfig, share_inside
+from bathyplan.map.svgp import MapConfig, prediction_settings, share_inside
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map
@@ -146,8 +148,17 @@ def _part_b(scenario, beams, quick: bool, device: str) -> None:
     x0, y0, x1, y1 = scenario.area.bounds
     px, py = rng.uniform(x0, x1, 10**6), rng.uniform(y0, y1, 10**6)
     t0 = time.perf_counter()
-    online.predict(px, py)
+    mean, std = online.predict(px, py)
     ours = time.perf_counter() - t0
+    with prediction_settings():
+        large = dataclasses.replace(online.posterior(), batch=65_536)
+    t0 = time.perf_counter()
+    large_mean, large_std = large.predict(px, py)
+    large_s = time.perf_counter() - t0
+    same = np.array_equal(mean, large_mean) and np.array_equal(std, large_std)
+    print(f"    batches of {online.config.prediction_rows():,} points {ours:6.2f} s; of 65,536 "
+          f"(before 2026-12-16) {large_s:6.2f} s; ratio {large_s / ours:4.1f}x; "
+          f"{'the same' if same else 'DIFFERENT'} bits")
     n_ref = 10**5 if quick else 10**6
     t0 = time.perf_counter()
     for start in range(0, n_ref, 65_536):

@@ -19,6 +19,7 @@ each ``--variant "key=value, ..."`` (``[bo]`` settings in TOML syntax) adds one 
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
         [--scenario sh2007-5ha] [--variant 'frontier_in_batch = "always"']
+        [--prediction-batch 65536] [--slow-steps 0]
 
 The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
 relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
@@ -29,6 +30,7 @@ sh2007-10ha --warmup 3000`` measures that case.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import statistics
 import time
@@ -57,21 +59,24 @@ def _spread(values: list[float]) -> str:
             f"mean {np.mean(values):.3f} ± {np.std(values):.3f})")
 
 
-def _table_two(planner, posterior, scenario, plans: int, label: str, beams) -> float:
+def _table_two(planner, posterior, scenario, plans: int, label: str, beams
+               ) -> tuple[float, list]:
     """Plan ``plans`` times from poses spread over the area (the same poses for every call),
     with the warm-up's ``beams`` (the planner's coverage belief, as in a survey; ``None``:
-    without one); print each component's spread and return the median t_r."""
+    without one); print each component's spread and return the median t_r and the chosen
+    viewpoints."""
     rng = np.random.default_rng(1)
     x0, y0, x1, y1 = scenario.area.bounds
     parts: dict[str, list[float]] = {"optimise_q_s": [], "condition_q_s": [], "heading_s": [],
                                      "total_s": [], "total_cpu_s": []}
-    outcomes = []
+    outcomes, viewpoints = [], []
     for k in range(plans):
         start = Pose(float(rng.uniform(x0 + 20, x1 - 20)), float(rng.uniform(y0 + 20, y1 - 20)),
                      float(rng.uniform(-math.pi, math.pi)))
         plan = planner.plan(PlanningContext(start, scenario.area, 0.0, 0.0, math.inf,
                                             map=posterior, plan_index=k, beams=beams))
         outcomes.append(plan.record["outcome"])
+        viewpoints.append(plan.record["viewpoint"])
         for name in parts:
             parts[name].append(plan.record["timing"].get(name, 0.0))
     print(f"Table II on this machine, {label} ({plans} plans, depth 2, q = 3, "
@@ -84,7 +89,7 @@ def _table_two(planner, posterior, scenario, plans: int, label: str, beams) -> f
     median = statistics.median(parts["total_s"])
     print(f"    paper (Jetson Orin): 3.5 + 10.7 + 0.8 = 15 s; median t_r here {median:.2f} s, "
           f"{15.0 / median:.1f}x faster; target <= 1 s: {'meets' if median <= 1 else 'MISSES'}")
-    return median
+    return median, viewpoints
 
 
 def main() -> None:
@@ -95,7 +100,8 @@ def main() -> None:
     parser.add_argument("--no-beams", action="store_true",
                         help="plan without the warm-up's beams (no coverage belief), as the "
                              "benchmark did before 2026-12-15")
-    parser.add_argument("--slow-steps", type=int, default=3000)
+    parser.add_argument("--slow-steps", type=int, default=3000,
+                        help="Adam steps of the slow conditioning (0: skip that comparison)")
     parser.add_argument("--slow-lr", type=float, default=0.05)
     parser.add_argument("--real-beams", type=int, default=2000)
     parser.add_argument("--device", default="cpu", help="torch device of the map (cpu, cuda)")
@@ -105,6 +111,10 @@ def main() -> None:
     parser.add_argument("--variant", action="append", default=[],
                         help="[bo] settings of one more planner to time on the same poses, in "
                              "TOML syntax (e.g. 'frontier_in_batch = \"always\"'); repeatable")
+    parser.add_argument("--prediction-batch", type=int, action="append", default=[],
+                        help="also time the default planner on the same map predicting in "
+                             "batches of this many points (e.g. 65536, the default before "
+                             "2026-12-16); repeatable")
     args = parser.parse_args()
     try:
         variants = {text: tomllib.loads(text.replace(",", "\n")) for text in args.variant}
@@ -130,17 +140,25 @@ def main() -> None:
     planner = make_planner("nonmyopic", scenario, config)
     settings = {f"objective {name}": {"objective": name} for name in args.objectives.split(",")}
     settings.update(variants)
-    medians = {}
+    runs = {}
     for label, overrides in settings.items():
         try:
             chosen = make_planner("nonmyopic", scenario, config.replace("bo", **overrides))
         except ConfigError as exc:
             parser.error(f"{label}: {exc}")
-        medians[label] = _table_two(chosen, posterior, scenario, args.plans, label, beams)
-    baseline = next(iter(medians))
-    for label, median in list(medians.items())[1:]:
-        print(f"    {label}: median t_r {median:.2f} s, {median / medians[baseline]:.2f}x "
-              f"the {baseline}'s")
+        runs[label] = _table_two(chosen, posterior, scenario, args.plans, label, beams)
+    for batch in args.prediction_batch:
+        label = f"prediction batch {batch}"
+        runs[label] = _table_two(make_planner("nonmyopic", scenario, config),
+                                 dataclasses.replace(posterior, batch=batch), scenario,
+                                 args.plans, label, beams)
+    baseline = next(iter(runs))
+    for label, (median, viewpoints) in list(runs.items())[1:]:
+        same = "the same" if viewpoints == runs[baseline][1] else "other"
+        print(f"    {label}: median t_r {median:.2f} s, {median / runs[baseline][0]:.2f}x "
+              f"the {baseline}'s; {same} viewpoints")
+    if args.slow_steps <= 0:
+        return
 
     # Conditioning: closed form against the slow way on the same data. The map's kernel and
     # inducing points, q reset to the prior; data: real beams of the warm-up plus MBES beams

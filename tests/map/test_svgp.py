@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -5,7 +6,8 @@ import pytest
 import torch
 from linear_operator.utils.errors import NotPSDError
 
-from bathyplan.map.svgp import MapConfig, OnlineMap
+from bathyplan.errors import ConfigError
+from bathyplan.map.svgp import MapConfig, OnlineMap, prediction_settings
 from bathyplan.world.area import SurveyArea
 
 AREA = SurveyArea.rectangle(0.0, 100.0, 0.0, 80.0)
@@ -78,6 +80,25 @@ def test_prediction_is_batched_and_keeps_the_shape():
     mean, std = online.predict(xx, yy)
     assert mean.shape == std.shape == (50, 70)
     assert np.isfinite(mean).all() and (std > 0).all()
+
+
+def test_the_prediction_batch_changes_only_rounding_and_is_picked_by_device():
+    online = _map()
+    online.add_beams(*_beams(2000))
+    online.train(20)
+    xx, yy = np.meshgrid(np.linspace(0, 100, 90), np.linspace(0, 80, 70))
+    with prediction_settings():
+        posterior = online.posterior()
+    whole = dataclasses.replace(posterior, batch=xx.size).predict(xx, yy)
+    for batch in (1, 97, 1000):
+        for a, b in zip(dataclasses.replace(posterior, batch=batch).predict(xx, yy), whole,
+                        strict=True):
+            # BLAS kernels differ with the rows of a batch: float32 rounding, no more.
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
+    assert MapConfig(num_inducing=250).prediction_rows() == 2048
+    assert MapConfig(num_inducing=250, prediction_batch=500).prediction_rows() == 500
+    with pytest.raises(ConfigError, match="prediction_batch"):
+        MapConfig(prediction_batch=-1)
 
 
 def test_saved_and_loaded_map_predicts_identically(tmp_path):

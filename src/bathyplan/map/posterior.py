@@ -111,7 +111,7 @@ class SparsePosterior:
     scale: float
     output_mean: float
     output_scale: float
-    batch: int = 65_536
+    batch: int = 2_048
     _alpha: torch.Tensor | None = field(default=None, repr=False)
     _a: torch.Tensor | None = field(default=None, repr=False)
 

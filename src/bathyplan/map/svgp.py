@@ -113,7 +113,8 @@ class MapConfig:
             last iterate).
         device: torch device (``cpu``, ``cuda``, ...).
         dtype: ``float32`` or ``float64``.
-        prediction_batch: points per batch when predicting.
+        prediction_batch: points per batch when predicting; 0 picks it by device (see
+            :meth:`prediction_rows`).
     """
 
     model: str = "svgp-ui"
@@ -137,13 +138,16 @@ class MapConfig:
     independent_cell: float = 1.0
     device: str = "cpu"
     dtype: str = "float32"
-    prediction_batch: int = 65_536
+    prediction_batch: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("num_inducing", "minibatch", "prediction_batch"):
+        for name in ("num_inducing", "minibatch"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"MapConfig.{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.prediction_batch, int) or self.prediction_batch < 0:
+            raise ConfigError(f"MapConfig.prediction_batch must be 0 (by device) or a positive "
+                              f"integer, got {self.prediction_batch!r}")
         for name in ("learning_rate", "adam_eps", "natural_learning_rate", "initial_lengthscale",
                      "max_lengthscale_fraction", "min_noise_std", "jitter_retry"):
             value = getattr(self, name)
@@ -168,6 +172,21 @@ class MapConfig:
                               f"(torch {torch.__version__}); use cpu")
         if device.type == "mps" and not torch.backends.mps.is_available():
             raise ConfigError(f"device {self.device!r}: no Apple MPS device here; use cpu")
+
+    def prediction_rows(self) -> int:
+        """Points per prediction batch: ``prediction_batch``, or with 0 one chosen by device.
+
+        On a CPU the batch's (rows x inducing) float64 temporaries are kept to about 4 MB so
+        that the kernel's element-wise passes run in cache: 200,000 cells against 250 inducing
+        points predict 4x faster in batches of 2,048 than of 65,536 (``benchmarks/bench_map.py``
+        (b)). Only rounding depends on the batch (BLAS picks its kernels by the rows), and on
+        the surveys measured not even that. A GPU wants large batches instead.
+        """
+        if self.prediction_batch:
+            return self.prediction_batch
+        if torch.device(self.device).type == "cpu":
+            return max(256, _CACHE_ENTRIES // self.num_inducing)
+        return 65_536
 
 
 @dataclass(frozen=True)
@@ -615,13 +634,13 @@ class OnlineMap:
                 noise=float(self.likelihood.noise[0]), origin=self.origin.copy(),
                 scale=self.scale,
                 output_mean=self.output_mean, output_scale=self.output_scale,
-                batch=self.config.prediction_batch)
+                batch=self.config.prediction_rows())
 
     def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and standard deviation of the elevation at local points, in batches.
 
-        Memory is bounded by ``config.prediction_batch`` x inducing points, so a million points
+        Memory is bounded by ``config.prediction_rows()`` x inducing points, so a million points
         fit. Before any beam it is the prior: the chart's centre and spread.
 
         Args:
@@ -706,6 +725,7 @@ class OnlineMap:
 
 _CHOLESKY = "chol_variational_covar"
 _AVERAGE_EVERY = 5
+_CACHE_ENTRIES = 512_000  # float64 entries of a CPU prediction batch: 4 MB
 
 
 def share_inside(points: np.ndarray, bounds: tuple[float, float, float, float]) -> float:
