@@ -130,7 +130,9 @@ def main() -> None:
 
 
 def _part_a(scenario, beams, device: str) -> None:
-    print(f"(a) training step, M = 1024, 250 inducing points, on {device}")
+    threads = f", {torch.get_num_threads()} torch thread(s)" if device == "cpu" else ""
+    print(f"(a) training step, M = 1024, 250 inducing points, on {device}{threads} "
+          f"(a survey in a campaign has one: OMP_NUM_THREADS=1)")
     for label, ui in (("uncertain inputs", True), ("deterministic (baseline)", False)):
         online = _trained(scenario, beams, MapConfig(uncertain_inputs=ui, device=device), 20)
         times = []
