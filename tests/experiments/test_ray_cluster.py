@@ -124,7 +124,9 @@ def test_an_address_with_nothing_listening_is_one_line_within_seconds(tmp_path):
     proc = subprocess.run(_campaign(tmp_path / "c", cfg, "--backend", "ray", "--address",
                                     f"127.0.0.1:{_free_port()}"),
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and time.time() - started < 15
+    # Loose on purpose: the time includes the interpreter's start and Ray's import, which took
+    # 15 s once on a loaded 2-core machine; the probe itself gives up after 3 s.
+    assert proc.returncode == 2 and time.time() - started < 40
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "no Ray cluster answers" in lines[0]
 
