@@ -66,3 +66,17 @@ def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
     assert rate == pytest.approx(0.0)
     assert least_sweep_rate({"distance_m": d, "coverage": d / 1000.0}, 10_000.0) == \
         pytest.approx(10.0)
+
+
+def test_the_report_counts_runs_per_platform_and_warns_when_they_mix():
+    from bathyplan.experiments.report import platform_lines
+
+    here = {"processor": "CPU A", "cpu_capability": "AVX2", "torch": "2.13.0"}
+    there = {**here, "processor": "CPU B", "cpu_capability": "AVX512"}
+    one = {("s", "lawnmower"): [{"summary": {"platform": here}}] * 2}
+    assert platform_lines(one) == ["Computing platforms: CPU A (AVX2), torch 2.13.0: 2 runs.", ""]
+    mixed = {("s", "lawnmower"): [{"summary": {"platform": here}}, {"summary": {}}],
+             ("s", "nonmyopic"): [{"summary": {"platform": there}}]}
+    lines = platform_lines(mixed)
+    assert "CPU B (AVX512), torch 2.13.0: 1 run" in lines[0] and "unrecorded: 1 run" in lines[0]
+    assert "more than one platform" in lines[2]

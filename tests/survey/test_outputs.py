@@ -49,3 +49,19 @@ def test_the_summary_counts_the_observers_time_apart_from_the_vehicles(fast_conf
     assert sum(spent.values()) <= record["wall_time_s"] + 1e-3
     assert record["onboard_realtime_factor"] == pytest.approx(
         (record["wall_time_s"] - spent["observers"]) / record["duration_s"], abs=1e-4)
+
+
+def test_the_summary_names_the_platform_whose_rounding_the_run_has(fast_config):
+    import torch
+
+    from bathyplan.survey.outputs import platform_label
+
+    scenario = load_scenario("synthetic")
+    config = fast_config.replace("survey", budget=100.0)
+    result = run_survey(scenario, make_planner("lawnmower", scenario, config), config)
+    record = summary(result, scenario, "lawnmower")["platform"]
+    assert record["torch"] == torch.__version__
+    assert record["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert record["processor"] and record["torch_threads"] >= 1
+    assert platform_label(record).endswith(f"torch {torch.__version__}")
+    assert platform_label(None) == "unrecorded"

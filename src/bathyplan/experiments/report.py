@@ -39,7 +39,7 @@ from bathyplan.errors import DataError
 from bathyplan.experiments.archive import figure4_moments, nearest_checkpoints
 from bathyplan.registry import make_map
 from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
-from bathyplan.survey.outputs import read_plans
+from bathyplan.survey.outputs import platform_label, read_plans
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
           ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
@@ -434,6 +434,22 @@ def timing_table(runs: dict[tuple[str, str], list[dict]]) -> list[tuple[str, str
     return out
 
 
+def platform_lines(runs: dict[tuple[str, str], list[dict]]) -> list[str]:
+    """Markdown: how many runs each computing platform made (``summary.json``'s ``platform``),
+    and, if there is more than one, that their runs are not bit-comparable."""
+    counts = Counter(platform_label(r["summary"].get("platform"))
+                     for group in runs.values() for r in group)
+    listed = "; ".join(f"{label}: {n} run{'s' * (n != 1)}" for label, n in counts.most_common())
+    lines = [f"Computing platforms: {listed}.", ""]
+    if len(counts) > 1:
+        lines += ["The runs come from more than one platform (or some did not record theirs). "
+                  "A seed repeats a run bit for bit only on the same processor: elsewhere the "
+                  "map's float32 rounding differs from the first training steps on, and so do "
+                  "the decisions (docs/design.md, \"Reproducibility\"). Both are valid samples "
+                  "of the run; they are not the same sample.", ""]
+    return lines
+
+
 def write_report(root: Path) -> Path:
     """Write ``report.md``, its figures and ``summary.csv``; returns the report's path."""
     runs = load_runs(root)
@@ -445,7 +461,7 @@ def write_report(root: Path) -> Path:
         # A quantity that has no value (a planner that never reached the level) is left empty.
         writer.writerows({k: "" if isinstance(v, float) and not np.isfinite(v) else v
                           for k, v in row.items()} for row in rows)
-    lines = [f"# Campaign report: {root}", ""]
+    lines = [f"# Campaign report: {root}", "", *platform_lines(runs)]
     for scenario in sorted({s for s, _ in runs}):
         figure = root / f"figure3_{scenario}.png"
         figure3(runs, scenario, figure)

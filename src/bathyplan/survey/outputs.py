@@ -5,7 +5,7 @@
   grid's projected coordinates), with the navigation covariance in the estimated file;
 - ``beams.npz``: the stored beams (float32, local frame) and the frame's origin;
 - ``plans.jsonl``: one line per plan;
-- ``summary.json``: distance, duration, beams, coverage and timing;
+- ``summary.json``: distance, duration, beams, coverage, timing and the computing platform;
 - ``survey.png``: the ground truth with the path and the swath footprint.
 """
 
@@ -13,12 +13,16 @@ from __future__ import annotations
 
 import json
 import math
+import platform
+import sys
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
+import bathyplan
 from bathyplan.config import write_toml
 from bathyplan.errors import DataError
 from bathyplan.survey.loop import SurveyResult
@@ -64,6 +68,46 @@ def _optimiser_totals(plans: list[dict[str, Any]]) -> dict[str, int]:
     return dict(totals)
 
 
+def _processor_name() -> str:
+    """The CPU's model name (Linux's ``/proc/cpuinfo``), else what :mod:`platform` knows."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def computing_platform() -> dict[str, Any]:
+    """What the run's numbers depend on besides its settings and seed.
+
+    The map trains in float32, and BLAS picks its kernels by processor (AVX2, AVX-512, ...):
+    the same seed and settings repeat a run bit for bit on one machine, but on another
+    processor the rounding differs from the first training steps on and the survey takes
+    other decisions (docs/design.md, "Reproducibility"). The report counts runs per platform.
+    """
+    return {
+        "processor": _processor_name(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "torch_threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "os": sys.platform,
+        "bathyplan": bathyplan.__version__,
+    }
+
+
+def platform_label(record: dict[str, Any] | None) -> str:
+    """One line naming a summary's platform (what decides the rounding); ``unrecorded`` for
+    runs made before summaries held it."""
+    if not record:
+        return "unrecorded"
+    return f"{record['processor']} ({record['cpu_capability']}), torch {record['torch']}"
+
+
 def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str, Any]:
     """The run's headline numbers."""
     return {
@@ -91,6 +135,7 @@ def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str,
             (result.wall_time - result.wall_times.get("observers", 0.0)) / result.duration, 5)
         if result.duration else None,
         "navigation": navigation_error(result.trajectory),
+        "platform": computing_platform(),
     }
 
 
