@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from bathyplan.experiments.report import least_sweep_rate, targets_table
+from bathyplan.experiments.report import least_sweep_rate, platform_lines, targets_table
 
 
 def _row(planner, **values):
@@ -69,8 +69,6 @@ def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
 
 
 def test_the_report_counts_runs_per_platform_and_warns_when_they_mix():
-    from bathyplan.experiments.report import platform_lines
-
     here = {"processor": "CPU A", "cpu_capability": "AVX2", "torch": "2.13.0"}
     there = {**here, "processor": "CPU B", "cpu_capability": "AVX512"}
     one = {("s", "lawnmower"): [{"summary": {"platform": here}}] * 2}

@@ -2,10 +2,11 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.outputs import navigation_error, summary
+from bathyplan.survey.outputs import navigation_error, platform_label, summary
 from bathyplan.world.scenarios import load_scenario
 
 
@@ -52,10 +53,6 @@ def test_the_summary_counts_the_observers_time_apart_from_the_vehicles(fast_conf
 
 
 def test_the_summary_names_the_platform_whose_rounding_the_run_has(fast_config):
-    import torch
-
-    from bathyplan.survey.outputs import platform_label
-
     scenario = load_scenario("synthetic")
     config = fast_config.replace("survey", budget=100.0)
     result = run_survey(scenario, make_planner("lawnmower", scenario, config), config)

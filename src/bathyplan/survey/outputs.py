@@ -105,7 +105,8 @@ def platform_label(record: dict[str, Any] | None) -> str:
     runs made before summaries held it."""
     if not record:
         return "unrecorded"
-    return f"{record['processor']} ({record['cpu_capability']}), torch {record['torch']}"
+    return (f"{record.get('processor', 'unknown')} ({record.get('cpu_capability', '?')}), "
+            f"torch {record.get('torch', '?')}")
 
 
 def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str, Any]:
