@@ -8,6 +8,11 @@ expansions of the tree), condition q maps, optimise heading, and the whole itera
 paper measured t_r = 15 s on a Jetson Orin (3.5 + 10.7 + 0.8 s); the target here is a median t_r
 of at most 5 s.
 
+It times one qUCB evaluation with its gradient (what BoTorch's optimiser repeats about 40 times
+per tree expansion) with the planner's ``DenseGPyTorchPosterior`` against BoTorch's
+``GPyTorchPosterior`` on the same map and batches, as a ratio, and checks that both give the
+same values and gradients to the bit (``--acquisition-evals 0`` skips it).
+
 It also conditions a map (the trained kernel and inducing points, q at the prior) on real and
 fantasised beams both ways: the closed form used by the tree, and the slow way (GPyTorch's ELBO
 maximised over q by Adam, hyperparameters and inducing points frozen, as a retraining would do),
@@ -19,7 +24,7 @@ each ``--variant "key=value, ..."`` (``[bo]`` settings in TOML syntax) adds one 
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
         [--scenario sh2007-5ha] [--variant 'frontier_in_batch = "always"']
-        [--prediction-batch 65536] [--slow-steps 0]
+        [--prediction-batch 65536] [--slow-steps 0] [--acquisition-evals 0]
 
 The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
 relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
@@ -38,10 +43,15 @@ import tomllib
 
 import numpy as np
 import torch
+from botorch.acquisition import qUpperConfidenceBound
+from botorch.acquisition.penalized import PenalizedAcquisitionFunction
+from botorch.posteriors.gpytorch import GPyTorchPosterior
+from botorch.sampling import SobolQMCNormalSampler
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import BathyplanError, ConfigError
 from bathyplan.map.svgp import MapConfig
+from bathyplan.planners.acquisition import DiscPenalty, PosteriorModel
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.value import swath_points
 from bathyplan.registry import make_planner
@@ -92,6 +102,55 @@ def _table_two(planner, posterior, scenario, plans: int, label: str, beams
     return median, viewpoints
 
 
+class _GPyTorchSampled(PosteriorModel):
+    """The planner's model with BoTorch's own posterior: the baseline of the evaluation timing."""
+
+    posterior_class = GPyTorchPosterior
+
+
+def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
+    """Time ``evals`` qUCB evaluations with their gradient (q = 3, the planner's beta, samples
+    and excluded disc) per posterior class, on the raw-sample batch (64) and the restart batch
+    (2) of BoTorch's optimiser; print the medians of 5 repeats (CPU time), their ratio and
+    whether the two give the same values and gradients."""
+    x0, y0, x1, y1 = scenario.area.bounds
+    centre = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+    generator = torch.Generator().manual_seed(0)
+    print(f"One qUCB evaluation with its gradient ({evals} per repeat, CPU time, median of 5):")
+    for batch in (64, 2):
+        unit = torch.rand(batch, 3, 2, generator=generator, dtype=torch.float64)
+        points = torch.tensor([x0, y0], dtype=torch.float64) + unit * torch.tensor(
+            [x1 - x0, y1 - y0], dtype=torch.float64)
+        times, results = {}, {}
+        for label, model_class in (("GPyTorchPosterior", _GPyTorchSampled),
+                                   ("DenseGPyTorchPosterior", PosteriorModel)):
+            acquisition = PenalizedAcquisitionFunction(
+                qUpperConfidenceBound(model_class(posterior), beta=100.0,
+                                      sampler=SobolQMCNormalSampler(torch.Size([64]), seed=1)),
+                DiscPenalty(centre, 30.0), 22.0)
+
+            def once(acquisition=acquisition, points=points):
+                x = points.clone().requires_grad_(True)
+                value = acquisition(x)
+                (gradient,) = torch.autograd.grad(value.sum(), x)
+                return value.detach(), gradient
+
+            results[label] = once()
+            repeats = []
+            for _ in range(5):
+                t0 = time.process_time()
+                for _ in range(evals):
+                    once()
+                repeats.append((time.process_time() - t0) / evals * 1e3)
+            times[label] = statistics.median(repeats)
+        (v0, g0), (v1, g1) = results.values()
+        same = torch.equal(v0, v1) and torch.equal(g0, g1)
+        base, dense = times.values()
+        print(f"    batch {batch:>2} x q 3: GPyTorchPosterior {base:.3f} ms, "
+              f"DenseGPyTorchPosterior {dense:.3f} ms, {dense / base:.2f}x; "
+              f"{'the same' if same else 'OTHER'} values and gradients")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plans", type=int, default=20)
@@ -104,6 +163,9 @@ def main() -> None:
                         help="Adam steps of the slow conditioning (0: skip that comparison)")
     parser.add_argument("--slow-lr", type=float, default=0.05)
     parser.add_argument("--real-beams", type=int, default=2000)
+    parser.add_argument("--acquisition-evals", type=int, default=200,
+                        help="qUCB evaluations per repeat of the posterior-class timing "
+                             "(0: skip it)")
     parser.add_argument("--device", default="cpu", help="torch device of the map (cpu, cuda)")
     parser.add_argument("--objectives", default="ucb",
                         help="path-value objectives to time on the same poses, the first the "
@@ -157,6 +219,8 @@ def main() -> None:
         same = "the same" if viewpoints == runs[baseline][1] else "other"
         print(f"    {label}: median t_r {median:.2f} s, {median / runs[baseline][0]:.2f}x "
               f"the {baseline}'s; {same} viewpoints")
+    if args.acquisition_evals > 0:
+        _acquisition_evaluations(posterior, scenario, args.acquisition_evals)
     if args.slow_steps <= 0:
         return
 

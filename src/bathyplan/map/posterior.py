@@ -114,6 +114,7 @@ class SparsePosterior:
     batch: int = 2_048
     _alpha: torch.Tensor | None = field(default=None, repr=False)
     _a: torch.Tensor | None = field(default=None, repr=False)
+    _cast: dict[torch.dtype, tuple[torch.Tensor, ...]] = field(default_factory=dict, repr=False)
 
     # --- derived terms ------------------------------------------------------------------
     def _terms(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -125,6 +126,16 @@ class SparsePosterior:
             self._a = inv_l.mT @ (self.chol_s @ self.chol_s.mT - eye) @ inv_l
         return self._alpha, self._a
 
+    def _joint_terms(self, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+        """(origin, inducing, alpha, A) in ``dtype``, cast once: BoTorch evaluates :meth:`joint`
+        thousands of times a plan in float64, and casting the (m, m) A each time cost a tenth
+        of an evaluation."""
+        if dtype not in self._cast:
+            alpha, a = self._terms()
+            origin = torch.as_tensor(self.origin, dtype=dtype, device=self.chol_kuu.device)
+            self._cast[dtype] = (origin, self.inducing.to(dtype), alpha.to(dtype), a.to(dtype))
+        return self._cast[dtype]
+
     @property
     def dtype(self) -> torch.dtype:
         return self.chol_kuu.dtype
@@ -135,7 +146,7 @@ class SparsePosterior:
             return self
         return replace(self, inducing=self.inducing.to(device), chol_kuu=self.chol_kuu.to(device),
                        mean_v=self.mean_v.to(device), chol_s=self.chol_s.to(device),
-                       _alpha=None, _a=None)
+                       _alpha=None, _a=None, _cast={})
 
     @property
     def prior_std(self) -> float:
@@ -191,14 +202,12 @@ class SparsePosterior:
         Returns:
             mean (..., q) and covariance (..., q, q), standardised units.
         """
-        alpha, a = self._terms()
-        origin = torch.as_tensor(self.origin, dtype=points.dtype, device=points.device)
-        x = (points - origin) / self.scale
-        z = self.inducing.to(points.dtype)
-        k_xu = matern52(x, z, self.lengthscale, self.outputscale)
+        origin, z, alpha, a = self._joint_terms(points.dtype)
+        x = (points - origin.to(points.device)) / self.scale
+        k_xu = matern52(x, z.to(points.device), self.lengthscale, self.outputscale)
         k_xx = matern52(x, x, self.lengthscale, self.outputscale)
-        mean = self.constant + k_xu @ alpha.to(points.dtype)
-        cov = k_xx + k_xu @ a.to(points.dtype) @ k_xu.mT
+        mean = self.constant + k_xu @ alpha.to(points.device)
+        cov = k_xx + k_xu @ a.to(points.device) @ k_xu.mT
         return mean, cov
 
     # --- conditioning -------------------------------------------------------------------
@@ -229,4 +238,4 @@ class SparsePosterior:
         # chol of P^-1: P = R R^T  =>  P^-1 = R^-T R^-1; take the lower factor of that.
         chol_s = robust_cholesky(torch.cholesky_inverse(p_chol))
         return replace(self, mean_v=mean_v.to(self.dtype), chol_s=chol_s.to(self.dtype),
-                       _alpha=None, _a=None)
+                       _alpha=None, _a=None, _cast={})

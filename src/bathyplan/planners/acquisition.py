@@ -11,6 +11,8 @@ on top of the vehicle would make the Dubins path a loop.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import torch
 from botorch.acquisition import AcquisitionFunction, UpperConfidenceBound, qUpperConfidenceBound
@@ -20,15 +22,67 @@ from botorch.optim import optimize_acqf
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
 from gpytorch.distributions import MultivariateNormal
+from linear_operator.utils.cholesky import psd_safe_cholesky
+from linear_operator.utils.warnings import NumericalWarning
 
 from bathyplan.map.base import MapPosterior
 from bathyplan.planners.failsafe import OptimiserLog, PlanningFailure
 from bathyplan.planners.value import ucb_mean_term
 
 
+class DenseGPyTorchPosterior(GPyTorchPosterior):
+    """A single-output ``GPyTorchPosterior`` whose samples come from a plain Cholesky factor.
+
+    GPyTorch draws ``mean + root @ base`` through linear_operator's root decomposition and its
+    ``Matmul`` autograd function, whose overhead was a quarter of a qUCB evaluation on the
+    planner's q x q covariances (``benchmarks/bench_planner.py``). The same Cholesky
+    (``psd_safe_cholesky``, the factor the root decomposition takes) and the same products,
+    on plain tensors, give the same samples and gradients to the bit.
+    """
+
+    def rsample_from_base_samples(self, sample_shape: torch.Size, base_samples: torch.Tensor
+                                  ) -> torch.Tensor:
+        """Samples ``sample_shape x batch x q x 1`` from base samples of the same shape."""
+        if base_samples.shape[: len(sample_shape)] != sample_shape:
+            raise RuntimeError(f"`sample_shape` disagrees with shape of `base_samples`. Got "
+                               f"{sample_shape=} and {base_samples.shape=}.")
+        loc = self.distribution.loc
+        root = _covariance_root(self.distribution.covariance_matrix)
+        shape = base_samples.shape[: base_samples.dim() - loc.dim()]
+        # (n, *batch, q) -> (*batch, q, n), as gpytorch's MultivariateNormal.rsample orders it.
+        base = base_samples.reshape(-1, *loc.shape).permute(*range(1, loc.dim() + 1), 0)
+        samples = root @ base + loc.unsqueeze(-1)
+        # Contiguous, as gpytorch returns them: the acquisition's means over the samples then
+        # add in the same order, and so round the same.
+        samples = samples.permute(-1, *range(loc.dim())).contiguous()
+        return samples.view(shape + loc.shape).unsqueeze(-1)
+
+
+def _covariance_root(covariance: torch.Tensor) -> torch.Tensor:
+    """A root R, R R^T = covariance (..., q, q), as linear_operator's ``root_decomposition``
+    takes it: Cholesky with escalating jitter, else (a batch with coincident points) the
+    eigen-decomposition in float64 with negative eigenvalues cut, under the same warning."""
+    if covariance.shape[-1] == 1:
+        return covariance.sqrt()
+    try:
+        return psd_safe_cholesky(covariance).contiguous()
+    except RuntimeError as exc:  # NotPSDError: still not PD at the largest jitter
+        warnings.warn(f"Runtime Error when computing Cholesky decomposition: {exc}. Using "
+                      f"symeig method.", NumericalWarning, stacklevel=2)
+        evals, evecs = torch.linalg.eigh(covariance.to(torch.float64))
+        evals, evecs = evals.clamp_min(0.0).to(covariance.dtype), evecs.to(covariance.dtype)
+        return evecs * evals.sqrt().unsqueeze(-2)
+
+
 class PosteriorModel(Model):
     """A single-output BoTorch model backed by a frozen sparse posterior (relative units), its
-    mean passed through the UCB's mean term (:func:`~bathyplan.planners.value.ucb_mean_term`)."""
+    mean passed through the UCB's mean term (:func:`~bathyplan.planners.value.ucb_mean_term`).
+
+    ``posterior_class`` wraps the joint normal: :class:`DenseGPyTorchPosterior` (BoTorch's
+    ``GPyTorchPosterior`` gives the same samples, slower; ``benchmarks/bench_planner.py``
+    times both)."""
+
+    posterior_class: type[GPyTorchPosterior] = DenseGPyTorchPosterior
 
     def __init__(self, posterior: MapPosterior, jitter: float = 1e-6,
                  mean_term: str = "none") -> None:
@@ -50,7 +104,7 @@ class PosteriorModel(Model):
         mean, cov = self._posterior.joint_relative(X)
         mean = ucb_mean_term(mean, self._mean_term)
         eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
-        return GPyTorchPosterior(MultivariateNormal(mean, cov + self._jitter * eye))
+        return self.posterior_class(MultivariateNormal(mean, cov + self._jitter * eye))
 
 
 class DiscPenalty(torch.nn.Module):
