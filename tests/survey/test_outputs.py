@@ -1,3 +1,5 @@
+import math
+import re
 import time
 
 import numpy as np
@@ -6,7 +8,12 @@ import torch
 
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
-from bathyplan.survey.outputs import navigation_error, platform_label, summary
+from bathyplan.survey.outputs import (
+    navigation_error,
+    numerics_fingerprint,
+    platform_label,
+    summary,
+)
 from bathyplan.world.scenarios import load_scenario
 
 
@@ -60,5 +67,24 @@ def test_the_summary_names_the_platform_whose_rounding_the_run_has(fast_config):
     assert record["torch"] == torch.__version__
     assert record["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     assert record["processor"] and record["torch_threads"] >= 1
-    assert platform_label(record).endswith(f"torch {torch.__version__}")
+    assert re.fullmatch(r"[0-9a-f]{12}", record["numerics"])
+    assert record["numerics"] == numerics_fingerprint()  # the same process rounds the same
+    assert platform_label(record).endswith(
+        f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
+        f"numerics {record['numerics']}")
+    older = {k: v for k, v in record.items() if k in ("processor", "cpu_capability", "torch")}
+    assert platform_label(older).endswith(f"torch {torch.__version__}")
     assert platform_label(None) == "unrecorded"
+
+
+def test_the_numerics_fingerprint_changes_with_one_ulp_of_one_kernel(monkeypatch):
+    """The digest tells apart processes whose kernels round differently, however little."""
+    before = numerics_fingerprint()
+    solve = torch.linalg.solve_triangular
+
+    def one_ulp_up(*args, **kwargs):
+        result = solve(*args, **kwargs)
+        return torch.nextafter(result, torch.full_like(result, math.inf))
+
+    monkeypatch.setattr(torch.linalg, "solve_triangular", one_ulp_up)
+    assert numerics_fingerprint() != before

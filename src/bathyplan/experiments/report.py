@@ -443,10 +443,11 @@ def platform_lines(runs: dict[tuple[str, str], list[dict]]) -> list[str]:
     lines = [f"Computing platforms: {listed}.", ""]
     if len(counts) > 1:
         lines += ["The runs come from more than one platform (or some did not record theirs). "
-                  "A seed repeats a run bit for bit only on the same processor: elsewhere the "
-                  "map's float32 rounding differs from the first training steps on, and so do "
-                  "the decisions (docs/design.md, \"Reproducibility\"). Both are valid samples "
-                  "of the run; they are not the same sample.", ""]
+                  "A seed repeats a run bit for bit only where the float32 kernels round the "
+                  "same (the numerics fingerprint): elsewhere the map's rounding differs from "
+                  "the first training steps on, and so do the decisions (docs/design.md, "
+                  "\"Reproducibility\"). Both are valid samples of the run; they are not the "
+                  "same sample.", ""]
     return lines
 
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import platform
@@ -68,30 +69,80 @@ def _optimiser_totals(plans: list[dict[str, Any]]) -> dict[str, int]:
     return dict(totals)
 
 
-def _processor_name() -> str:
-    """The CPU's model name (Linux's ``/proc/cpuinfo``), else what :mod:`platform` knows."""
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields in Linux's ``/proc/cpuinfo`` (empty elsewhere)."""
+    fields: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
             for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                if not line.strip():
+                    break
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
     except OSError:
         pass
-    return platform.processor() or platform.machine() or "unknown"
+    return fields
+
+
+def _cache_sizes() -> str:
+    """The first processor's caches, e.g. ``L1d 32K, L1i 32K, L2 512K, L3 32768K`` (Linux's
+    sysfs; empty elsewhere): BLAS libraries choose their blocking by them."""
+    sizes = []
+    for index in sorted(Path("/sys/devices/system/cpu/cpu0/cache").glob("index*")):
+        try:
+            level = (index / "level").read_text().strip()
+            kind = (index / "type").read_text().strip()
+            size = (index / "size").read_text().strip()
+        except OSError:
+            continue
+        suffix = {"Data": "d", "Instruction": "i"}.get(kind, "")
+        sizes.append(f"L{level}{suffix} {size}")
+    return ", ".join(sizes)
+
+
+def numerics_fingerprint() -> str:
+    """A digest of what this process's float32 kernels round to (12 hex digits).
+
+    It runs, with the process's torch threads, the kernels the map's training leans on (a
+    matrix product, a triangular solve and a Cholesky factor of its shapes, and ``exp``) on
+    fixed inputs, and hashes the bits of the results. Two processes with different digests
+    round differently, and so the same seed takes other decisions there; equal digests make
+    bit-equal runs likely, not certain (other kernels and shapes are not tested). Processor
+    names are not enough: two hosts both reported as "AMD EPYC" with AVX2 made different runs
+    of one seed (docs/design.md, "Reproducibility"). About 10 ms.
+    """
+    generator = torch.Generator().manual_seed(0)
+    a = torch.rand(250, 1024, generator=generator)
+    b = torch.rand(1024, 250, generator=generator)
+    gram = a @ b
+    factor = torch.linalg.cholesky(gram @ gram.mT + 1e3 * torch.eye(250))
+    results = (gram, torch.linalg.solve_triangular(factor, a, upper=False), factor,
+               torch.exp(-8.0 * a))
+    digest = hashlib.sha256()
+    for tensor in results:
+        digest.update(tensor.contiguous().numpy().tobytes())
+    return digest.hexdigest()[:12]
 
 
 def computing_platform() -> dict[str, Any]:
     """What the run's numbers depend on besides its settings and seed.
 
-    The map trains in float32, and BLAS picks its kernels by processor (AVX2, AVX-512, ...):
-    the same seed and settings repeat a run bit for bit on one machine, but on another
-    processor the rounding differs from the first training steps on and the survey takes
-    other decisions (docs/design.md, "Reproducibility"). The report counts runs per platform.
+    The map trains in float32, and BLAS picks its kernels by processor (AVX2, AVX-512, ...)
+    and its blocking by the caches: the same seed and settings repeat a run bit for bit on one
+    machine, but where the rounding differs, it differs from the first training steps on and
+    the survey takes other decisions (docs/design.md, "Reproducibility"). The report counts
+    runs per platform, by :func:`platform_label`.
     """
+    cpu = _cpuinfo()
     return {
-        "processor": _processor_name(),
+        "processor": cpu.get("model name") or platform.processor() or platform.machine()
+        or "unknown",
+        "cpu_model": " ".join(f"{key} {cpu[key]}" for key in ("cpu family", "model", "stepping")
+                              if key in cpu),
+        "caches": _cache_sizes(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "torch_threads": torch.get_num_threads(),
+        "numerics": numerics_fingerprint(),
         "torch": torch.__version__,
         "numpy": np.__version__,
         "python": platform.python_version(),
@@ -102,11 +153,16 @@ def computing_platform() -> dict[str, Any]:
 
 def platform_label(record: dict[str, Any] | None) -> str:
     """One line naming a summary's platform (what decides the rounding); ``unrecorded`` for
-    runs made before summaries held it."""
+    runs made before summaries held it. Records without a numerics fingerprint (before
+    2026-12-17) show the processor and torch alone."""
     if not record:
         return "unrecorded"
-    return (f"{record.get('processor', 'unknown')} ({record.get('cpu_capability', '?')}), "
-            f"torch {record.get('torch', '?')}")
+    label = (f"{record.get('processor', 'unknown')} ({record.get('cpu_capability', '?')}), "
+             f"torch {record.get('torch', '?')}")
+    if record.get("numerics"):
+        label += (f", {record.get('torch_threads', '?')} thread(s), "
+                  f"numerics {record['numerics']}")
+    return label
 
 
 def summary(result: SurveyResult, scenario: Scenario, planner: str) -> dict[str, Any]:
