@@ -128,8 +128,9 @@ class SparsePosterior:
 
     def _joint_terms(self, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
         """(origin, inducing, alpha, A) in ``dtype``, cast once: BoTorch evaluates :meth:`joint`
-        thousands of times a plan in float64, and casting the (m, m) A each time cost a tenth
-        of an evaluation."""
+        thousands of times a plan in float64, and casting the (m, m) A each time cost a few
+        per cent of an evaluation. A posterior with other terms (:meth:`condition`,
+        :meth:`to`) starts with an empty cache."""
         if dtype not in self._cast:
             alpha, a = self._terms()
             origin = torch.as_tensor(self.origin, dtype=dtype, device=self.chol_kuu.device)
