@@ -3,7 +3,14 @@ import math
 import numpy as np
 import pytest
 
-from bathyplan.experiments.report import least_sweep_rate, platform_lines, targets_table
+from bathyplan.experiments.report import (
+    least_sweep_rate,
+    platform_lines,
+    reach_efficiency,
+    sweep_bound_of,
+    targets_table,
+)
+from bathyplan.survey.coverage import SWEEP_BOUND_SHARES
 
 
 def _row(planner, **values):
@@ -32,6 +39,10 @@ def test_each_target_is_met_or_missed_by_its_own_figure():
     verdicts = _verdicts(rows)
     assert verdicts["non-myopic reaches the lawn-mower's level on every seed"] == "met"
     assert verdicts["non-myopic mean saving ≥ 50 %"] == "**missed**"
+    assert "ceiling" not in next(line for line in targets_table(rows, "s") if "saving" in line)
+    rows[1]["saving_ceiling"] = 0.52
+    assert "45.0 % (ceiling at the coverage it needed: 52.0 %)" in next(
+        line for line in targets_table(rows, "s") if "saving" in line)
     assert verdicts["non-myopic final RMSE no worse than the lawn-mower's"] == "met"
     assert verdicts["non-myopic median t_r ≤ 1 s"] == "met"
     assert verdicts["non-myopic median wall / simulated time ≤ 0.1"] == "**missed**"
@@ -78,3 +89,34 @@ def test_the_report_counts_runs_per_platform_and_warns_when_they_mix():
     lines = platform_lines(mixed)
     assert "CPU B (AVX512), torch 2.13.0: 1 run" in lines[0] and "unrecorded: 1 run" in lines[0]
     assert "more than one platform" in lines[2]
+
+
+def _run(distance, rmse, coverage, bound):
+    return {"metrics": {"distance_m": np.asarray(distance, float),
+                        "rmse_m": np.asarray(rmse, float),
+                        "coverage": np.asarray(coverage, float)},
+            "sweep_bound": bound}
+
+
+def test_reach_efficiency_judges_the_runs_that_reach_against_the_sweep_bound():
+    linear = [2000.0 * s for s in SWEEP_BOUND_SHARES]  # 2,000 m sweep the whole area
+    group = [_run([0, 500, 1000, 1500], [1.0, 0.5, 0.15, 0.14], [0, 0.25, 0.5, 0.7], linear),
+             _run([0, 500, 1000, 1500], [1.0, 0.9, 0.8, 0.7], [0, 0.3, 0.6, 0.9], linear)]
+    row = reach_efficiency(group, threshold=0.16, lm_length=4000.0)
+    assert row["coverage_at_level"] == pytest.approx(0.5)  # the run that never reaches is out
+    assert row["least_distance_to_level_m"] == pytest.approx(1000.0)
+    assert row["swath_use_to_level"] == pytest.approx(1.0)
+    assert row["saving_ceiling"] == pytest.approx(0.75)
+    never = reach_efficiency(group[1:], threshold=0.16, lm_length=4000.0)
+    assert all(np.isnan(v) for v in never.values())
+    unbounded = reach_efficiency([{**group[0], "sweep_bound": None}], 0.16, 4000.0)
+    assert unbounded["coverage_at_level"] == pytest.approx(0.5)
+    assert np.isnan(unbounded["saving_ceiling"])
+
+
+def test_a_corrupt_sweep_bound_is_not_used(tmp_path):
+    assert sweep_bound_of(tmp_path, {"sweep_bound_m": [1.0, 2.0]}, {}) is None
+    (tmp_path / "sweep_bound.json").write_text("[1, 2")
+    assert sweep_bound_of(tmp_path, {}, {}) is None  # and no config.toml to recompute it from
+    good = [float(k) for k in range(len(SWEEP_BOUND_SHARES))]
+    assert sweep_bound_of(tmp_path, {"sweep_bound_m": good}, {}) == good

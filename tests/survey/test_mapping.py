@@ -9,6 +9,7 @@ import rasterio
 from bathyplan.cli.main import main
 from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.registry import make_planner
+from bathyplan.survey.coverage import SWEEP_BOUND_SHARES
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import (
@@ -85,6 +86,12 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["rmse0_m"] == pytest.approx(metrics["rmse_m"][0], abs=1e-5)
     assert summary["map_events"]["rejected_beams"] == 0
+    # The sweep bound: nothing at no coverage, rising, and below what the run took to sweep
+    # as much.
+    bound = np.asarray(summary["sweep_bound_m"])
+    assert bound[0] == 0 and (np.diff(bound) > 0).all()
+    least = np.interp(summary["coverage"], SWEEP_BOUND_SHARES, bound)
+    assert 0 < least < summary["distance_m"]
     assert main(["evaluate", str(out), "--stride", "2"]) == 0
     again = read_metrics(out / "metrics_stride2.csv")
     np.testing.assert_allclose(again["rmse_m"], metrics["rmse_m"], rtol=1e-5)

@@ -14,6 +14,11 @@
 - Calibration per scenario and planner: the worst run's least share of cells within 2 sigma
   over its checkpoints (as its ``metrics.csv`` scored it), how many runs have a checkpoint under
   90 %, and the highest RMSE(d) / RMSE(0).
+- How far the saving could go: per planner, the coverage at which its runs reached the level,
+  the seabed's sweep bound at that coverage (the least distance any path needs to sweep that
+  share: ``sweep_bound_m`` in each run's summary, or for runs made before it was recorded,
+  recomputed once from the run's scenario and kept as ``sweep_bound.json``), the runs' swath
+  use (that least distance over their own) and the saving ceiling it implies.
 - Where the final error is: per planner, the final map's cells, share of squared error and RMSE
   in bands of distance to the nearest beam (``final_error_by_beam_distance`` in each run's
   summary; for runs made before it was recorded, recomputed once from ``map_final.pt`` and
@@ -26,6 +31,7 @@ import csv
 import itertools
 import json
 import sys
+import tomllib
 from collections import Counter
 from pathlib import Path
 
@@ -38,6 +44,7 @@ import numpy as np
 from bathyplan.errors import DataError
 from bathyplan.experiments.archive import figure4_moments, nearest_checkpoints
 from bathyplan.registry import make_map
+from bathyplan.survey.coverage import SWEEP_BOUND_SHARES
 from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
 from bathyplan.survey.outputs import platform_label, read_plans
 
@@ -48,6 +55,7 @@ TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "conditio
 def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
     """Finished runs grouped by (scenario, planner): metrics, summary and plans of each."""
     runs: dict[tuple[str, str], list[dict]] = {}
+    bounds: dict[str, list[float] | None] = {}
     for summary_path in sorted(root.glob("*/*/seed*/summary.json")):
         folder = summary_path.parent
         if not (folder / "metrics.csv").is_file():
@@ -57,7 +65,8 @@ def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
         runs.setdefault((scenario, planner), []).append({
             "seed": folder.name, "metrics": read_metrics(folder / "metrics.csv"),
             "summary": summary, "plans": read_plans(folder / "plans.jsonl"),
-            "error_bands": error_bands(folder, summary)})
+            "error_bands": error_bands(folder, summary),
+            "sweep_bound": sweep_bound_of(folder, summary, bounds)})
     if not runs:
         raise DataError(f"{root} holds no finished runs with metrics")
     return runs
@@ -89,6 +98,56 @@ def error_bands(folder: Path, summary: dict) -> list[dict] | None:
         return None
     cached.write_text(json.dumps(bands, indent=1) + "\n")
     return bands
+
+
+SWEEP_BOUND_FILE = "sweep_bound.json"
+"""Where the report keeps the sweep bound it recomputed for a run whose summary lacks it."""
+
+
+def _valid_bound(value: object) -> list[float] | None:
+    """``value`` if it is a sweep bound (a number per share of ``SWEEP_BOUND_SHARES``)."""
+    if (isinstance(value, list) and len(value) == len(SWEEP_BOUND_SHARES)
+            and all(isinstance(v, int | float) for v in value)):
+        return [float(v) for v in value]
+    return None
+
+
+def sweep_bound_of(folder: Path, summary: dict, known: dict[str, list[float] | None]
+                   ) -> list[float] | None:
+    """The least distance that sweeps each share of the run's area
+    (:func:`~bathyplan.survey.coverage.sweep_bound` at
+    :data:`~bathyplan.survey.coverage.SWEEP_BOUND_SHARES`): ``sweep_bound_m`` in the summary,
+    or for runs made before it was recorded, recomputed from the run's scenario and kept in the
+    run folder as ``sweep_bound.json``. ``known`` caches it by the run's scenario and sonar
+    settings. ``None`` where the scenario cannot be rebuilt."""
+    if "sweep_bound_m" in summary:
+        return _valid_bound(summary["sweep_bound_m"])
+    cached = folder / SWEEP_BOUND_FILE
+    if cached.is_file():
+        try:
+            bound = _valid_bound(json.loads(cached.read_text()))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            bound = None
+        if bound is not None:
+            return bound
+    try:
+        data = tomllib.loads((folder / "config.toml").read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    # The bound depends on the seabed, the area and the swath, not on the planner or the seed.
+    key = json.dumps([data.get(k) for k in ("scenario", "vehicle", "sonar")], sort_keys=True)
+    if key not in known:
+        from bathyplan.survey.evaluate import load_run_scenario
+        from bathyplan.survey.runner import scenario_sweep_bound
+
+        try:
+            known[key] = scenario_sweep_bound(*load_run_scenario(folder))
+        except DataError as exc:
+            print(f"bathyplan: {folder}: no sweep bound ({exc})", file=sys.stderr)
+            known[key] = None
+    if known[key] is not None:
+        cached.write_text(json.dumps(known[key]) + "\n")
+    return known[key]
 
 
 def error_band_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
@@ -244,6 +303,38 @@ def _calibration(group: list[dict]) -> dict[str, float]:
             "max_rmse_ratio": max(ratio)}
 
 
+def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> dict[str, float]:
+    """How the runs that reach the level got there, against the seabed's sweep bound.
+
+    Over those runs: the mean coverage at the first checkpoint at the level; the mean least
+    distance that sweeps that share of the area (the sweep bound, interpolated between
+    :data:`~bathyplan.survey.coverage.SWEEP_BOUND_SHARES`); the swath use, the mean of that
+    least distance over the distance the run took; and the saving ceiling, 1 - that least
+    distance / the lawn-mower's length: the most any path could save if the map needed the
+    same coverage to reach the level. NaN without reaching runs (or without their bounds)."""
+    coverage, least, use = [], [], []
+    for run in group:
+        metrics = run["metrics"]
+        hit = np.nonzero(metrics["rmse_m"] <= threshold)[0]
+        if not hit.size:
+            continue
+        share = float(metrics["coverage"][hit[0]])
+        coverage.append(share)
+        if run["sweep_bound"] is not None:
+            bound = float(np.interp(share, SWEEP_BOUND_SHARES, run["sweep_bound"]))
+            least.append(bound)
+            distance = float(metrics["distance_m"][hit[0]])
+            use.append(bound / distance if distance > 0 else float("nan"))
+    if not coverage:
+        return {"coverage_at_level": float("nan"), "least_distance_to_level_m": float("nan"),
+                "swath_use_to_level": float("nan"), "saving_ceiling": float("nan")}
+    mean_least = float(np.mean(least)) if least else float("nan")
+    return {"coverage_at_level": float(np.mean(coverage)),
+            "least_distance_to_level_m": mean_least,
+            "swath_use_to_level": float(np.nanmean(use)) if use else float("nan"),
+            "saving_ceiling": 1.0 - mean_least / lm_length}
+
+
 def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
     """One row per (scenario, planner), means over seeds."""
     rows = []
@@ -251,6 +342,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
         lawnmower = runs.get((scenario, "lawnmower"))
         rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in group]))
         finish = saving = gap = float("nan")
+        efficiency = reach_efficiency([], 0.0, 1.0)
         if lawnmower:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
@@ -260,6 +352,9 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
             saving = 1.0 - finish / lm_length if planner != "lawnmower" else float("nan")
             gap = (np.mean([r["metrics"]["rmse_m"][-1] for r in group]) - lm_final) / lm_rmse0
+            efficiency = reach_efficiency(group, threshold, lm_length)
+            if planner == "lawnmower":
+                efficiency["saving_ceiling"] = float("nan")
         adaptive = runs.get((scenario, "adaptive"))
         saving_adaptive = float("nan")
         if adaptive and planner not in ("lawnmower", "adaptive"):
@@ -278,6 +373,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
+            **efficiency,
             **_calibration(group),
             **_speed(group),
             **_optimiser(group),
@@ -384,7 +480,9 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
             ("non-myopic reaches the lawn-mower's level on every seed",
              f"{nm['finished_runs']} of {nm['seeds']}", nm["finished_runs"] == nm["seeds"]),
             (f"non-myopic mean saving ≥ {100 * SAVING_TARGET:.0f} %",
-             f"{100 * nm['saving']:.1f} %" if np.isfinite(nm["saving"]) else "never",
+             (f"{100 * nm['saving']:.1f} %" if np.isfinite(nm["saving"]) else "never")
+             + (f" (ceiling at the coverage it needed: {100 * ceiling:.1f} %)"
+                if np.isfinite(ceiling := nm.get("saving_ceiling", np.nan)) else ""),
              bool(nm["saving"] >= SAVING_TARGET)),
             ("non-myopic final RMSE no worse than the lawn-mower's",
              f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m",
@@ -500,6 +598,27 @@ def write_report(root: Path) -> Path:
                 f"{_number(row['median_swept_m2_per_m'], 1)} | "
                 f"{_number(row['least_sweep_m2_per_m'], 1)} | "
                 f"{shares} |")
+        lines += ["", "How far the saving could go: the coverage at which the runs reached the "
+                  "level, the least distance that sweeps as much of this seabed with this sonar "
+                  "(the sweep bound: the full swath, deepest seabed first, no overlap, no "
+                  "turns), the runs' own distance, their swath use (least / own) and the "
+                  "saving ceiling (1 − least / the lawn-mower's length; means over the runs "
+                  "that reach the level):", "",
+                  "| planner | coverage at the level | least distance to it (m) | distance to "
+                  "the level (m) | swath use | saving ceiling |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for row in (r for r in rows if r["scenario"] == scenario):
+            coverage = (f"{100 * row['coverage_at_level']:.1f} %"
+                        if np.isfinite(row["coverage_at_level"]) else "never")
+            use = (f"{100 * row['swath_use_to_level']:.0f} %"
+                   if np.isfinite(row["swath_use_to_level"]) else "—")
+            ceiling = (f"{100 * row['saving_ceiling']:.1f} %"
+                       if np.isfinite(row["saving_ceiling"]) else "—")
+            finish = (f"{row['distance_to_finish_m']:.0f}"
+                      if np.isfinite(row["distance_to_finish_m"]) else "never")
+            lines.append(f"| {row['planner']} | {coverage} | "
+                         f"{_number(row['least_distance_to_level_m'], 0)} | {finish} | {use} | "
+                         f"{ceiling} |")
         lines += ["", "| planner | median t_r (s) | its CPU time (s) | wall / simulated time | "
                   "onboard (less the metrics and logs) | CPU / simulated time | acquisitions "
                   "BoTorch retried (failed twice) | heading fit retries per plan |",

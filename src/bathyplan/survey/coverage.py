@@ -8,6 +8,7 @@ import numpy as np
 
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.bathymetry import Bathymetry
+from bathyplan.world.sonar import SwathGeometry
 
 
 class CoverageTracker:
@@ -63,3 +64,41 @@ class CoverageTracker:
         if self._area_cells == 0:
             return 0.0
         return float((self.covered & self.area_mask).sum()) / self._area_cells
+
+
+SWEEP_BOUND_SHARES = tuple(round(0.05 * k, 2) for k in range(21))
+"""Coverage shares (0, 0.05, ..., 1) at which :func:`sweep_bound` is recorded."""
+
+
+def sweep_bound(bathymetry: Bathymetry, area: SurveyArea, swath: SwathGeometry,
+                shares: tuple[float, ...] = SWEEP_BOUND_SHARES) -> list[float]:
+    """The least distance that could sweep each share of the area: no path covers ``share`` of
+    the area's cells in less.
+
+    A path of length L sweeps at most the integral of its swath width along it, so covering a
+    set of cells takes at least the sum over them of cell area / swath width there. The least
+    such sum for a given share takes the cells of widest swath (deepest seabed) first. No
+    overlap and no turns are counted, so real paths need more; what it bounds is how much
+    distance a share of coverage can cost at best on this seabed, with this sonar.
+
+    Args:
+        bathymetry: the ground truth (its cells and elevations).
+        area: the cells counted are those whose centre lies inside it, as in
+            :class:`CoverageTracker`.
+        swath: the sonar's swath geometry.
+        shares: coverage shares in [0, 1], ascending.
+
+    Returns:
+        The least distance in m for each share (``inf`` for shares that take cells where the
+        seabed reaches the sonar).
+    """
+    elevation = bathymetry.elevation[area.cell_mask(bathymetry)]
+    elevation = elevation[np.isfinite(elevation)]
+    if elevation.size == 0:
+        return [0.0 if s == 0 else math.inf for s in shares]
+    width = 2.0 * np.asarray(swath.half_width(swath.sonar_z - elevation), dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        per_cell = np.sort(bathymetry.cell_size**2 / width)  # m of path per cell, least first
+    cumulative = np.concatenate([[0.0], np.cumsum(per_cell)])
+    counts = np.round(np.asarray(shares) * per_cell.size).astype(np.intp)
+    return [float(cumulative[n]) for n in counts]

@@ -19,11 +19,20 @@ from bathyplan.registry import (
     unread_sections,
 )
 from bathyplan.survey.checks import check_geometry, check_size
+from bathyplan.survey.coverage import sweep_bound
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import ChunkEvent, run_survey
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
 from bathyplan.survey.outputs import crs_name, write_map_products, write_run
 from bathyplan.world.scenarios import Scenario
+
+
+def scenario_sweep_bound(scenario: Scenario, config: RunConfig) -> list[float]:
+    """:func:`~bathyplan.survey.coverage.sweep_bound` of the scenario's seabed with the run's
+    sonar, in m rounded to 0.1 m, at :data:`~bathyplan.survey.coverage.SWEEP_BOUND_SHARES`
+    (``sweep_bound_m`` in ``summary.json``)."""
+    return [round(v, 1) for v in sweep_bound(scenario.bathymetry, scenario.area,
+                                             swath_geometry(scenario, config))]
 
 
 def scenario_record(scenario: Scenario) -> dict[str, Any]:
@@ -116,7 +125,8 @@ def run_to_folder(
     resolved = {"scenario": scenario_record(scenario), "planner": {"name": planner_name},
                 **config.to_dict()}
     extra: dict[str, Any] = {
-        "settings_sha256": settings_fingerprint(scenario.name, planner_name, config)}
+        "settings_sha256": settings_fingerprint(scenario.name, planner_name, config),
+        "sweep_bound_m": scenario_sweep_bound(scenario, config)}
     if mapper is not None:
         mapper.finish(result.distance, result.duration, result.coverage)
         write_metrics(mapper.table(), out / "metrics.csv")
