@@ -80,6 +80,8 @@ def test_prediction_is_batched_and_keeps_the_shape():
     mean, std = online.predict(xx, yy)
     assert mean.shape == std.shape == (50, 70)
     assert np.isfinite(mean).all() and (std > 0).all()
+    # The mean alone is the same mean, to the bit.
+    np.testing.assert_array_equal(online.predict_mean(xx, yy), mean)
 
 
 def test_the_prediction_batch_changes_only_rounding_and_is_picked_by_device():

@@ -165,6 +165,26 @@ def test_error_bands_split_the_cells_and_the_error_and_unseen_seabed_is_worse():
     assert pooled == pytest.approx(whole, rel=1e-6)
 
 
+def test_the_sigma_diagnostics_on_fewer_cells_leave_the_rmse_to_the_bit():
+    scenario = load_scenario("synthetic")
+    x0, y0, _, _ = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(x0, x0 + 80, 4000), rng.uniform(y0, y0 + 80, 4000)
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.zeros((4000, 3)))
+    online.train(200)
+    beams = BeamDistance(scenario)
+    beams.add(x, y)
+    every = GroundTruthEvaluator(scenario, stride=2)(online, beams)
+    fewer_cells = GroundTruthEvaluator(scenario, stride=2, sigma_stride=2)
+    fewer = fewer_cells(online, beams)
+    assert len(fewer_cells.sigma_cells) == pytest.approx(len(fewer_cells.x) / 4, rel=0.05)
+    assert fewer["rmse_m"] == every["rmse_m"]
+    for name in ("mean_sigma_m", "within_2sigma", "sigma_near_m", "sigma_far_m"):
+        assert fewer[name] == pytest.approx(every[name], rel=0.05), name
+        assert fewer[name] != every[name], name  # they are another sample of the cells
+
+
 def _ridge(slope=0.05):
     """A 160 x 100 m seabed rising eastwards at ``slope`` (3 degrees for 0.05) to a crest at
     x = 90 m, flat to x = 120 m, then falling into a basin: its mean depth lies below the upper

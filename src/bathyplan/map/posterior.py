@@ -162,19 +162,34 @@ class SparsePosterior:
     # --- prediction ---------------------------------------------------------------------
     def predict_standardised(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and std in standardised output units, the shape of ``x``."""
+        mean, var = self._predict(x, y, variance=True)
+        assert var is not None
+        return mean, np.sqrt(np.clip(var, 0.0, None))
+
+    def predict_mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Posterior mean of the elevation in metres, the shape of ``x``: :meth:`predict`'s to
+        the bit, without the variance, which costs a matrix product per point where the mean
+        costs a dot product."""
+        mean, _ = self._predict(x, y, variance=False)
+        return mean * self.output_scale + self.output_mean
+
+    def _predict(self, x: np.ndarray, y: np.ndarray, variance: bool
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Standardised mean and (with ``variance``) latent variance, the shape of ``x``."""
         shape = np.shape(x)
         pts = self.normalise(x, y)
         alpha, a = self._terms()
         mean = np.empty(len(pts))
-        var = np.empty(len(pts))
+        var = np.empty(len(pts)) if variance else None
         with torch.no_grad():
             for start in range(0, len(pts), self.batch):
                 k_xu = matern52_predictive(pts[start:start + self.batch], self.inducing,
                                            self.lengthscale, self.outputscale)
                 mean[start:start + self.batch] = (self.constant + k_xu @ alpha).double().cpu()
-                var[start:start + self.batch] = (
-                    self.outputscale + ((k_xu @ a) * k_xu).sum(-1)).double().cpu()
-        return mean.reshape(shape), np.sqrt(np.clip(var, 0.0, None)).reshape(shape)
+                if var is not None:
+                    var[start:start + self.batch] = (
+                        self.outputscale + ((k_xu @ a) * k_xu).sum(-1)).double().cpu()
+        return mean.reshape(shape), None if var is None else var.reshape(shape)
 
     def predict(self, x: np.ndarray, y: np.ndarray, include_noise: bool = False
                 ) -> tuple[np.ndarray, np.ndarray]:

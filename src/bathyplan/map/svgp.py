@@ -655,6 +655,13 @@ class OnlineMap:
         with prediction_settings():
             return self.posterior().predict(x, y, include_noise)
 
+    def predict_mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`predict`'s mean, to the bit, without the variance's cost (the metrics score
+        the mean at every cell and the sigma at fewer; :class:`~bathyplan.survey.settings.
+        MetricsConfig`)."""
+        with prediction_settings():
+            return self.posterior().predict_mean(x, y)
+
     def predict_gpytorch(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reference prediction through GPyTorch's own posterior (slow; used to check
         :meth:`predict`)."""

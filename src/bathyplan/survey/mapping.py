@@ -154,6 +154,13 @@ def slope_floor(online_map: MapModel, distance: np.ndarray, near_x: np.ndarray,
     return floor
 
 
+def mean_at(online_map: MapModel, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The map's mean elevation at local points: its ``predict_mean`` where it has one (the
+    built-in map: the same bits without the variance's cost), else ``predict``'s mean."""
+    mean_only = getattr(online_map, "predict_mean", None)
+    return mean_only(x, y) if callable(mean_only) else online_map.predict(x, y)[0]
+
+
 def depth_sigma(online_map: MapModel, x: np.ndarray, y: np.ndarray,
                 beams: BeamDistance | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The map's mean, depth sigma and latent sigma at local points (each the shape of ``x``).
@@ -177,9 +184,11 @@ class GroundTruthEvaluator:
     Args:
         scenario: ground truth and area.
         stride: use every ``stride``-th cell along each axis (1 = the ground truth's resolution).
+        sigma_stride: the sigma diagnostics use every ``sigma_stride``-th of those cells along
+            each axis (see :class:`~bathyplan.survey.settings.MetricsConfig`).
     """
 
-    def __init__(self, scenario: Scenario, stride: int = 1) -> None:
+    def __init__(self, scenario: Scenario, stride: int = 1, sigma_stride: int = 1) -> None:
         bathy = scenario.bathymetry
         mask = scenario.area.cell_mask(bathy) & ~bathy.nodata_mask
         sub = np.zeros_like(mask)
@@ -188,6 +197,8 @@ class GroundTruthEvaluator:
         xs, ys = bathy.cell_centres()
         self.x, self.y = xs[cols], ys[rows]
         self.truth = bathy.elevation[rows, cols].astype(np.float64)
+        step = stride * sigma_stride
+        self.sigma_cells = np.nonzero((rows % step == 0) & (cols % step == 0))[0]
 
     def reference_rmse(self, constant: float) -> float:
         """RMSE of the constant map at ``constant`` m (the paper's prior map)."""
@@ -201,18 +212,22 @@ class GroundTruthEvaluator:
             beams: where the beams so far are; without them the near/far sigmas are NaN and the
                 depth sigma has no slope floor.
         """
-        mean, total_std, std = depth_sigma(online_map, self.x, self.y, beams)
+        x, y = self.x[self.sigma_cells], self.y[self.sigma_cells]
+        mean, total_std, std = depth_sigma(online_map, x, y, beams)
+        if len(x) < len(self.x):
+            mean = mean_at(online_map, self.x, self.y)
+        error = mean - self.truth
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
-        error = mean - self.truth
         near = far = np.nan
         if beams is not None:
-            distance_to_beams = beams(self.x, self.y)
+            distance_to_beams = beams(x, y)
             close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
             near = float(np.median(std[close])) if close.any() else np.nan
             far = float(np.median(std[distant])) if distant.any() else np.nan
+        within = np.abs(error[self.sigma_cells]) <= 2.0 * total_std
         return {"rmse_m": float(np.sqrt(np.mean(error**2))), "mean_sigma_m": float(np.mean(std)),
-                "within_2sigma": float(np.mean(np.abs(error) <= 2.0 * total_std)),
+                "within_2sigma": float(np.mean(within)),
                 "sigma_near_m": near, "sigma_far_m": far, **diagnostics}
 
     def by_beam_distance(self, online_map: MapModel, beams: BeamDistance
@@ -293,7 +308,7 @@ class SurveyMapper:
     ) -> None:
         self.map = online_map
         self.metrics = metrics
-        self.evaluate = GroundTruthEvaluator(scenario, metrics.stride)
+        self.evaluate = GroundTruthEvaluator(scenario, metrics.stride, metrics.sigma_stride)
         self.beam_distance = BeamDistance(scenario)
         self.checkpoint_dir = checkpoint_dir
         if checkpoint_dir is not None:

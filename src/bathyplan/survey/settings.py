@@ -60,14 +60,23 @@ class MetricsConfig:
         interval: distance between checkpoints of RMSE and coverage, m.
         stride: evaluate every ``stride``-th ground-truth cell along each axis (1 = full
             resolution).
+        sigma_stride: the sigma diagnostics (mean sigma, the share within 2 sigma, the sigma
+            near and far from the beams) use every ``sigma_stride``-th of those cells along each
+            axis, the RMSE all of them. The posterior variance costs a matrix product per cell
+            where the mean costs a dot product, so at 2 the checkpoints cost about half as
+            much (1 = every cell, as before 2026-12-17).
         save_checkpoints: write the map state at every checkpoint (for ``bathyplan evaluate``).
     """
 
     interval: float = 50.0
     stride: int = 1
+    sigma_stride: int = 2
     save_checkpoints: bool = True
 
     def __post_init__(self) -> None:
         require_positive(self, "interval")
-        if not isinstance(self.stride, int) or self.stride < 1:
-            raise ConfigError(f"MetricsConfig.stride must be a positive integer, got {self.stride!r}")
+        for name in ("stride", "sigma_stride"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ConfigError(f"MetricsConfig.{name} must be a positive integer, got "
+                                  f"{value!r}")
