@@ -79,7 +79,9 @@ def sweep_bound(bathymetry: Bathymetry, area: SurveyArea, swath: SwathGeometry,
     set of cells takes at least the sum over them of cell area / swath width there. The least
     such sum for a given share takes the cells of widest swath (deepest seabed) first. No
     overlap and no turns are counted, so real paths need more; what it bounds is how much
-    distance a share of coverage can cost at best on this seabed, with this sonar.
+    distance a share of coverage can cost at best on this seabed, with this sonar. The width
+    is the swath's over each cell's own depth; a real fan's reach is set by the depth under
+    its outer beams, so on sloping seabed the bound is close, not exact.
 
     Args:
         bathymetry: the ground truth (its cells and elevations).
