@@ -188,10 +188,16 @@ def _read_json(path: Path) -> dict:
     return value
 
 
+def first_at_level(metrics: dict[str, np.ndarray], threshold: float) -> int | None:
+    """Index of the first checkpoint with RMSE <= threshold (None if never)."""
+    hit = np.nonzero(metrics["rmse_m"] <= threshold)[0]
+    return int(hit[0]) if hit.size else None
+
+
 def distance_to_finish(metrics: dict[str, np.ndarray], threshold: float) -> float:
     """First distance with RMSE <= threshold (NaN if never)."""
-    hit = np.nonzero(metrics["rmse_m"] <= threshold)[0]
-    return float(metrics["distance_m"][hit[0]]) if hit.size else float("nan")
+    k = first_at_level(metrics, threshold)
+    return float(metrics["distance_m"][k]) if k is not None else float("nan")
 
 
 FINISH_MARGIN = 0.01
@@ -303,6 +309,11 @@ def _calibration(group: list[dict]) -> dict[str, float]:
             "max_rmse_ratio": max(ratio)}
 
 
+NO_REACH = dict.fromkeys(("coverage_at_level", "least_distance_to_level_m",
+                          "swath_use_to_level", "saving_ceiling"), float("nan"))
+""":func:`reach_efficiency` of a group none of whose runs reach the level."""
+
+
 def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> dict[str, float]:
     """How the runs that reach the level got there, against the seabed's sweep bound.
 
@@ -315,19 +326,18 @@ def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> d
     coverage, least, use = [], [], []
     for run in group:
         metrics = run["metrics"]
-        hit = np.nonzero(metrics["rmse_m"] <= threshold)[0]
-        if not hit.size:
+        k = first_at_level(metrics, threshold)
+        if k is None:
             continue
-        share = float(metrics["coverage"][hit[0]])
+        share = float(metrics["coverage"][k])
         coverage.append(share)
         if run["sweep_bound"] is not None:
             bound = float(np.interp(share, SWEEP_BOUND_SHARES, run["sweep_bound"]))
             least.append(bound)
-            distance = float(metrics["distance_m"][hit[0]])
+            distance = float(metrics["distance_m"][k])
             use.append(bound / distance if distance > 0 else float("nan"))
     if not coverage:
-        return {"coverage_at_level": float("nan"), "least_distance_to_level_m": float("nan"),
-                "swath_use_to_level": float("nan"), "saving_ceiling": float("nan")}
+        return dict(NO_REACH)
     mean_least = float(np.mean(least)) if least else float("nan")
     return {"coverage_at_level": float(np.mean(coverage)),
             "least_distance_to_level_m": mean_least,
@@ -342,7 +352,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
         lawnmower = runs.get((scenario, "lawnmower"))
         rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in group]))
         finish = saving = gap = float("nan")
-        efficiency = reach_efficiency([], 0.0, 1.0)
+        efficiency = dict(NO_REACH)
         if lawnmower:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
