@@ -1,7 +1,11 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
 
+from bathyplan.map.base import mean_elevation, standardised_mean
+from bathyplan.map.posterior import PointSet
 from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.world.area import SurveyArea
 
@@ -94,3 +98,71 @@ def test_joint_posterior_is_differentiable_and_matches_prediction():
     np.testing.assert_allclose(np.sqrt(np.diag(cov.detach().numpy()[0])), ref_std, atol=1e-9)
     (mean.sum() + cov.sum()).backward()
     assert torch.isfinite(pts.grad).all()  # coincident points do not give NaN gradients
+
+
+@pytest.mark.parametrize("shape", [(64, 3, 2), (2, 3, 2), (5, 1, 2)])
+def test_the_closed_form_gradient_is_autograds_to_rounding_with_the_same_values(shape):
+    online = _prior_map()
+    posterior = online.posterior().condition(*_data(100, 4)[:2], _data(100, 4)[2] + 15.0)
+    generator = torch.Generator().manual_seed(sum(shape))
+    points = torch.rand(*shape, generator=generator, dtype=torch.float64) * 45.0
+    if shape[1] > 1:
+        points[:, 1] = points[:, 0]  # coincident points
+    weights = [torch.randn(s, generator=generator, dtype=torch.float64)
+               for s in (shape[:-1], (*shape[:-1], shape[-2]))]
+    results = []
+    for closed_form in (False, True):
+        x = points.clone().requires_grad_(True)
+        mean, cov = posterior.joint(x, closed_form_gradient=closed_form)
+        ((mean * weights[0]).sum() + (cov * weights[1]).sum()).backward()
+        results.append((mean.detach(), cov.detach(), x.grad))
+    (mean0, cov0, grad0), (mean1, cov1, grad1) = results
+    np.testing.assert_allclose(mean1, mean0, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(cov1, cov0, rtol=0, atol=1e-14)
+    assert torch.isfinite(grad1).all()
+    np.testing.assert_allclose(grad1, grad0, rtol=1e-10, atol=1e-14)
+    assert grad0.abs().max() > 1e-3  # the comparison compares something
+
+
+def test_the_closed_form_gradient_passes_gradcheck():
+    online = _prior_map()
+    posterior = online.posterior().condition(*_data(60, 5)[:2], _data(60, 5)[2] + 15.0)
+    points = (torch.rand(2, 3, 2, generator=torch.Generator().manual_seed(0),
+                         dtype=torch.float64) * 40.0).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda p: posterior.joint(p, closed_form_gradient=True),
+                                    (points,))
+
+
+def test_mean_only_predictions_are_the_full_predictions_means_to_the_bit():
+    online = _prior_map()
+    posterior = online.posterior().condition(*_data(100, 4)[:2], _data(100, 4)[2] + 15.0)
+    x, y = np.meshgrid(np.linspace(0.0, 50.0, 13), np.linspace(0.0, 40.0, 7))
+    assert np.array_equal(mean_elevation(posterior, x, y), posterior.predict(x, y)[0])
+    assert np.array_equal(standardised_mean(posterior, x, y),
+                          posterior.predict_standardised(x, y)[0])
+
+    class _PlugIn:  # a posterior with only the protocol's methods
+        predict = posterior.predict
+        predict_standardised = posterior.predict_standardised
+
+    assert np.array_equal(mean_elevation(_PlugIn(), x, y), posterior.predict(x, y)[0])
+    assert np.array_equal(standardised_mean(_PlugIn(), x, y),
+                          posterior.predict_standardised(x, y)[0])
+
+
+def test_a_point_set_predicts_to_the_bit_and_shares_its_rows_only_with_the_same_kernel():
+    online = _prior_map()
+    posterior = dataclasses.replace(online.posterior(), batch=40)  # several batches
+    child = posterior.condition(*_data(100, 4)[:2], _data(100, 4)[2] + 15.0)
+    x, y = np.meshgrid(np.linspace(0.0, 60.0, 13), np.linspace(0.0, 60.0, 11))
+    points = PointSet(x, y)
+    for source in (posterior, child, posterior):
+        anomaly, sigma = source.predict_relative_at(points)
+        reference = source.predict_relative(x, y)
+        assert anomaly.shape == x.shape
+        assert np.array_equal(anomaly, reference[0]) and np.array_equal(sigma, reference[1])
+    rows = points.rows(child)
+    assert points.rows(posterior) is rows  # the conditioned map kept the kernel
+    other = dataclasses.replace(child, lengthscale=child.lengthscale * 1.5)
+    assert points.rows(other) is not rows
+    assert np.array_equal(other.predict_relative_at(points)[1], other.predict_relative(x, y)[1])

@@ -6,7 +6,7 @@ from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
 
 from bathyplan.map.svgp import MapConfig, OnlineMap
-from bathyplan.planners.acquisition import DenseGPyTorchPosterior, PosteriorModel
+from bathyplan.planners.acquisition import DenseGPyTorchPosterior, PosteriorModel, optimise_ucb
 from bathyplan.world.area import SurveyArea
 
 
@@ -56,3 +56,47 @@ def test_the_dense_posterior_gives_gpytorchs_qucb_values_and_gradients_to_the_bi
 def test_the_dense_posterior_is_the_one_the_planner_samples(posterior):
     points = torch.tensor([[[10.0, 10.0], [70.0, 60.0]]], dtype=torch.float64)
     assert type(PosteriorModel(posterior).posterior(points)) is DenseGPyTorchPosterior
+
+
+class _CountingPosterior:
+    """A plug-in's posterior (no ``closed_form_gradient``) that counts joint evaluations."""
+
+    def __init__(self, posterior):
+        self._posterior = posterior
+        self.joint_calls = 0
+
+    def joint_relative(self, points):
+        self.joint_calls += 1
+        return self._posterior.joint_relative(points)
+
+
+def _optimise(posterior, q, **options):
+    # BoTorch picks the restarts among the raw samples with torch's global generator.
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        return optimise_ucb(posterior, np.array([[5.0, 5.0], [95.0, 75.0]]), 100.0, q, seed=4,
+                            num_restarts=2, raw_samples=32, maxiter=40, mc_samples=64,
+                            **options)
+
+
+def _evaluations(posterior, q, **options):
+    counting = _CountingPosterior(posterior)
+    candidates, value = _optimise(counting, q, **options)
+    return counting.joint_calls, candidates, value
+
+
+def test_a_looser_mc_tolerance_stops_qucb_sooner_and_leaves_the_analytic_ucb_alone(posterior):
+    full, _, full_value = _evaluations(posterior, 3)
+    loose, _, loose_value = _evaluations(posterior, 3, mc_ftol=1e-3)
+    assert loose < full
+    assert loose_value >= 0.9 * full_value  # it stops near the optimum, not at the start
+    analytic = [_evaluations(posterior, 1, mc_ftol=f) for f in (0.0, 1e-3)]
+    assert analytic[0][0] == analytic[1][0]
+    np.testing.assert_array_equal(analytic[0][1], analytic[1][1])
+
+
+def test_the_closed_form_gradient_reaches_the_same_optimum_to_rounding(posterior):
+    runs = [_optimise(posterior, 3, closed_form_gradient=flag) for flag in (False, True)]
+    assert runs[1][1] == pytest.approx(runs[0][1], rel=1e-6)
+    # A plug-in posterior without the argument is differentiated by autograd instead.
+    assert _evaluations(posterior, 3, closed_form_gradient=True)[0] > 0

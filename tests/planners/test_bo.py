@@ -298,3 +298,9 @@ def test_frontier_points_join_the_batch_of_q_children_where_asked(where, depth):
 def test_an_unknown_frontier_in_batch_value_is_refused():
     with pytest.raises(ConfigError, match="frontier_in_batch"):
         BOConfig(frontier_in_batch=True)
+
+
+@pytest.mark.parametrize("ftol", [-1e-3, 1.0, 2.0])
+def test_the_mc_tolerance_must_be_a_share_below_one(ftol):
+    with pytest.raises(ConfigError, match="mc_ftol"):
+        BOConfig(mc_ftol=ftol)

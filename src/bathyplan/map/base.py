@@ -49,8 +49,10 @@ class MapPosterior(Protocol):
         ...
 
     def joint_relative(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Joint mean (..., n) and covariance (..., n, n) at (..., n, 2) normalised points, in
-        relative units (differentiable: the acquisition optimiser uses it)."""
+        """Joint mean (..., n) and covariance (..., n, n) at (..., n, 2) local points (m), in
+        relative units (differentiable: the acquisition optimiser uses it). The built-in
+        posterior also takes ``closed_form_gradient`` (the planners pass it only where the
+        signature has it)."""
         ...
 
     def normalise(self, x: np.ndarray, y: np.ndarray) -> torch.Tensor:
@@ -127,3 +129,20 @@ class MapModel(Protocol):
     def load(self, path: str | Path) -> None:
         """Restore a state written by :meth:`save`."""
         ...
+
+
+def mean_elevation(source: MapModel | MapPosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The mean elevation (m) at local points of a map or a posterior: its ``predict_mean``
+    where it has one (the built-in ones: ``predict``'s mean to the bit, without the variance,
+    which costs a matrix product per point where the mean costs a dot product), else
+    ``predict``'s mean."""
+    mean_only = getattr(source, "predict_mean", None)
+    return mean_only(x, y) if callable(mean_only) else source.predict(x, y)[0]
+
+
+def standardised_mean(posterior: MapPosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The posterior mean at local points in standardised output units (what ``condition``
+    takes): ``predict_standardised_mean`` where the posterior has one (the built-in one: the
+    same bits without the variance), else ``predict_standardised``'s mean."""
+    mean_only = getattr(posterior, "predict_standardised_mean", None)
+    return mean_only(x, y) if callable(mean_only) else posterior.predict_standardised(x, y)[0]

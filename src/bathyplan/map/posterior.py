@@ -63,6 +63,82 @@ def matern52_predictive(x: torch.Tensor, z: torch.Tensor, lengthscale: float,
         return r.mul(r).div_(3.0).add_(r).add_(1.0).mul_(decay).mul_(outputscale)
 
 
+class PointSet:
+    """Local points predicted again and again by posteriors that differ only in q(v): the
+    conditioned maps of a planner's tree keep the inducing points and the kernel, so the kernel
+    rows K_xu (two thirds of a prediction's cost on a grid) are the same for all of them.
+
+    Args:
+        x, y: local coordinates, m (any matching shapes; predictions take their shape).
+    """
+
+    def __init__(self, x: np.ndarray, y: np.ndarray) -> None:
+        self.x, self.y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+        self._source: tuple[torch.Tensor, float, float, int] | None = None
+        self._rows: list[torch.Tensor] = []
+
+    def rows(self, posterior: SparsePosterior) -> list[torch.Tensor]:
+        """The kernel rows against ``posterior``'s inducing points, per prediction batch (the
+        batches :meth:`SparsePosterior._predict` takes, so the products round the same)."""
+        source = self._source
+        if (source is None or source[0] is not posterior.inducing
+                or source[1:] != (posterior.lengthscale, posterior.outputscale,
+                                  posterior.batch)):
+            pts = posterior.normalise(self.x, self.y)
+            self._rows = [matern52_predictive(pts[start:start + posterior.batch],
+                                              posterior.inducing, posterior.lengthscale,
+                                              posterior.outputscale)
+                          for start in range(0, len(pts), posterior.batch)]
+            self._source = (posterior.inducing, posterior.lengthscale, posterior.outputscale,
+                            posterior.batch)
+        return self._rows
+
+
+class _JointPosterior(torch.autograd.Function):
+    """Joint posterior mean and covariance at normalised points, with a closed-form backward.
+
+    ``mean = c + K_xu alpha`` and ``cov = K_xx + K_xu A K_ux`` (A symmetric), the Matérn-5/2
+    kernel ``k(r) = s (1 + r + r^2/3) exp(-r)``, ``r = sqrt(5) d / l``, whose gradient in x is
+    ``-(5 s / (3 l^2)) (1 + r) exp(-r) (x - z)``: finite where two points coincide, with no
+    floor under the distance. Autograd through :func:`matern52` records about twenty operations
+    per call on tensors of a few hundred elements, so BoTorch's optimiser spends most of an
+    evaluation in their overhead; this backward is five.
+
+    Forward: x (..., q, 2), z (m, 2), alpha (m,), A (m, m) -> mean (..., q), cov (..., q, q).
+    Only x gets a gradient.
+    """
+
+    @staticmethod
+    def forward(ctx, x, z, alpha, a, lengthscale, outputscale, constant):  # type: ignore[override]
+        diff_xu = x.unsqueeze(-2) - z  # (..., q, m, 2)
+        diff_xx = x.unsqueeze(-2) - x.unsqueeze(-3)  # (..., q, q, 2)
+        k_xu, w_xu = _matern52_and_slope(diff_xu, lengthscale, outputscale)
+        k_xx, w_xx = _matern52_and_slope(diff_xx, lengthscale, outputscale)
+        ka = k_xu @ a
+        ctx.save_for_backward(diff_xu, diff_xx, w_xu, w_xx, ka, alpha)
+        return constant + k_xu @ alpha, k_xx + ka @ k_xu.mT
+
+    @staticmethod
+    def backward(ctx, grad_mean, grad_cov):  # type: ignore[override]
+        diff_xu, diff_xx, w_xu, w_xx, ka, alpha = ctx.saved_tensors
+        sym = grad_cov + grad_cov.mT
+        grad_k = grad_mean.unsqueeze(-1) * alpha + sym @ ka  # (..., q, m)
+        grad_x = ((grad_k * w_xu).unsqueeze(-1) * diff_xu).sum(-2)
+        grad_x = grad_x + ((sym * w_xx).unsqueeze(-1) * diff_xx).sum(-2)
+        return grad_x, None, None, None, None, None, None
+
+
+def _matern52_and_slope(diff: torch.Tensor, lengthscale: float, outputscale: float
+                        ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The scaled Matérn-5/2 kernel of differences (..., 2) and the factor w with
+    dk/dx = w (x - z): ``w = -(5 s / (3 l^2)) (1 + r) exp(-r)``."""
+    r = diff.square().sum(-1).sqrt() * (_SQRT5 / lengthscale)
+    decay = torch.exp(-r)
+    kernel = outputscale * (1.0 + r + r * r / 3.0) * decay
+    slope = (-5.0 * outputscale / (3.0 * lengthscale**2)) * (1.0 + r) * decay
+    return kernel, slope
+
+
 def robust_cholesky(matrix: torch.Tensor) -> torch.Tensor:
     """Lower Cholesky factor of a symmetric PSD matrix, with jitter escalating from 0 to 1e-6 of
     its mean diagonal.
@@ -166,6 +242,11 @@ class SparsePosterior:
         assert var is not None
         return mean, np.sqrt(np.clip(var, 0.0, None))
 
+    def predict_standardised_mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`predict_standardised`'s mean to the bit, without the variance."""
+        mean, _ = self._predict(x, y, variance=False)
+        return mean
+
     def predict_mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Posterior mean of the elevation in metres, the shape of ``x``: :meth:`predict`'s to
         the bit, without the variance, which costs a matrix product per point where the mean
@@ -173,18 +254,20 @@ class SparsePosterior:
         mean, _ = self._predict(x, y, variance=False)
         return mean * self.output_scale + self.output_mean
 
-    def _predict(self, x: np.ndarray, y: np.ndarray, variance: bool
-                 ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Standardised mean and (with ``variance``) latent variance, the shape of ``x``."""
+    def _predict(self, x: np.ndarray, y: np.ndarray, variance: bool,
+                 rows: list[torch.Tensor] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """Standardised mean and (with ``variance``) latent variance, the shape of ``x``;
+        ``rows``: the kernel rows of each batch of the points, if known (:class:`PointSet`)."""
         shape = np.shape(x)
         pts = self.normalise(x, y)
         alpha, a = self._terms()
         mean = np.empty(len(pts))
         var = np.empty(len(pts)) if variance else None
         with torch.no_grad():
-            for start in range(0, len(pts), self.batch):
-                k_xu = matern52_predictive(pts[start:start + self.batch], self.inducing,
-                                           self.lengthscale, self.outputscale)
+            for index, start in enumerate(range(0, len(pts), self.batch)):
+                k_xu = rows[index] if rows is not None else matern52_predictive(
+                    pts[start:start + self.batch], self.inducing, self.lengthscale,
+                    self.outputscale)
                 mean[start:start + self.batch] = (self.constant + k_xu @ alpha).double().cpu()
                 if var is not None:
                     var[start:start + self.batch] = (
@@ -204,22 +287,40 @@ class SparsePosterior:
         mean, std = self.predict_standardised(x, y)
         return (mean - self.constant) / self.prior_std, std / self.prior_std
 
-    def joint_relative(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def predict_relative_at(self, points: PointSet) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict_relative` at a :class:`PointSet`, to the bit, its kernel rows
+        computed once for every posterior that shares these inducing points and kernel."""
+        mean, var = self._predict(points.x, points.y, variance=True, rows=points.rows(self))
+        assert var is not None
+        std = np.sqrt(np.clip(var, 0.0, None))
+        return (mean - self.constant) / self.prior_std, std / self.prior_std
+
+    def joint_relative(self, points: torch.Tensor, closed_form_gradient: bool = False
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`joint` in relative units: mean (..., q) and covariance (..., q, q)."""
-        mean, cov = self.joint(points)
+        mean, cov = self.joint(points, closed_form_gradient)
         return (mean - self.constant) / self.prior_std, cov / self.outputscale
 
-    def joint(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def joint(self, points: torch.Tensor, closed_form_gradient: bool = False
+              ) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint posterior at local points, differentiable in ``points`` (for BoTorch).
 
         Args:
             points: (..., q, 2) local coordinates in metres.
+            closed_form_gradient: differentiate through one node whose backward is the
+                closed-form gradient (:class:`_JointPosterior`), instead of autograd through
+                each kernel operation: the same values, gradients equal to rounding, fewer
+                operations.
 
         Returns:
             mean (..., q) and covariance (..., q, q), standardised units.
         """
         origin, z, alpha, a = self._joint_terms(points.dtype)
         x = (points - origin.to(points.device)) / self.scale
+        if closed_form_gradient:
+            return _JointPosterior.apply(x, z.to(points.device), alpha.to(points.device),
+                                         a.to(points.device), self.lengthscale,
+                                         self.outputscale, self.constant)
         k_xu = matern52(x, z.to(points.device), self.lengthscale, self.outputscale)
         k_xx = matern52(x, x, self.lengthscale, self.outputscale)
         mean = self.constant + k_xu @ alpha.to(points.device)

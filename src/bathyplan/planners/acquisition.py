@@ -11,7 +11,11 @@ on top of the vehicle would make the Dubins path a loop.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import warnings
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -80,16 +84,22 @@ class PosteriorModel(Model):
 
     ``posterior_class`` wraps the joint normal: :class:`DenseGPyTorchPosterior` (BoTorch's
     ``GPyTorchPosterior`` gives the same samples, slower; ``benchmarks/bench_planner.py``
-    times both)."""
+    times both). With ``closed_form_gradient`` the built-in map's joint posterior is
+    differentiated in closed form (:meth:`~bathyplan.map.posterior.SparsePosterior.joint`)."""
 
     posterior_class: type[GPyTorchPosterior] = DenseGPyTorchPosterior
 
     def __init__(self, posterior: MapPosterior, jitter: float = 1e-6,
-                 mean_term: str = "none") -> None:
+                 mean_term: str = "none", closed_form_gradient: bool = False) -> None:
         super().__init__()
         self._posterior = posterior
         self._jitter = jitter
         self._mean_term = mean_term
+        joint: Any = posterior.joint_relative  # the protocol's signature has no such argument
+        self._joint: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]] = joint
+        # A plug-in map's posterior without the argument is differentiated by autograd.
+        if closed_form_gradient and "closed_form_gradient" in inspect.signature(joint).parameters:
+            self._joint = functools.partial(joint, closed_form_gradient=True)
 
     @property
     def num_outputs(self) -> int:
@@ -101,7 +111,7 @@ class PosteriorModel(Model):
 
     def posterior(self, X: torch.Tensor, output_indices=None, observation_noise=False,
                   posterior_transform=None, **kwargs) -> GPyTorchPosterior:
-        mean, cov = self._posterior.joint_relative(X)
+        mean, cov = self._joint(X)
         mean = ucb_mean_term(mean, self._mean_term)
         eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
         return self.posterior_class(MultivariateNormal(mean, cov + self._jitter * eye))
@@ -130,6 +140,7 @@ def optimise_ucb(
     num_restarts: int = 4, raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128,
     exclude: tuple[float, float, float] | None = None, mean_term: str = "none",
     log: OptimiserLog | None = None, pending: np.ndarray | None = None,
+    mc_ftol: float = 0.0, closed_form_gradient: bool = False,
 ) -> tuple[np.ndarray, float]:
     """Maximise UCB (q = 1, analytic) or qUCB (q > 1, or any q beside pending points, Monte
     Carlo) over a box.
@@ -143,6 +154,12 @@ def optimise_ucb(
         log: counts the optimisation and BoTorch's retries of it.
         pending: (k, 2) points already in the batch: the q new ones are optimised jointly with
             them (BoTorch's ``X_pending``), so they go where those points leave value.
+        mc_ftol: with a Monte Carlo acquisition (qUCB), L-BFGS-B stops once an iteration
+            improves it by less than this share of its value (0: L-BFGS-B's own tolerance,
+            2.2e-9). The analytic UCB is exact and always keeps L-BFGS-B's own.
+        closed_form_gradient: the joint posterior's gradient in closed form
+            (:meth:`~bathyplan.map.posterior.SparsePosterior.joint`); a map posterior without
+            that argument is differentiated by autograd.
 
     Returns:
         (k, 2) candidates, k <= q (points inside the excluded disc dropped), and the
@@ -151,12 +168,17 @@ def optimise_ucb(
     Raises:
         PlanningFailure: the optimisation did not produce finite candidates.
     """
-    model = PosteriorModel(posterior, mean_term=mean_term)
+    model = PosteriorModel(posterior, mean_term=mean_term,
+                           closed_form_gradient=closed_form_gradient)
     acquisition: AcquisitionFunction
     has_pending = pending is not None and len(pending) > 0
+    options: dict[str, Any] = {"maxiter": maxiter, "seed": seed}
     if q == 1 and not has_pending:
         acquisition = UpperConfidenceBound(model, beta=beta)
     else:
+        if mc_ftol > 0:
+            # L-BFGS-B takes either factr (its default, 1e7 machine epsilons) or ftol.
+            options.update(ftol=mc_ftol, factr=None)
         sampler = SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed)
         acquisition = qUpperConfidenceBound(
             model, beta=beta, sampler=sampler,
@@ -169,7 +191,7 @@ def optimise_ucb(
     with (log or OptimiserLog()).acquisition():
         candidates, value = optimize_acqf(
             acquisition, bounds=box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
-            options={"maxiter": maxiter, "seed": seed})
+            options=options)
     result = candidates.detach().cpu().numpy().reshape(q, 2)
     if value is None or not np.isfinite(result).all() or not torch.isfinite(value).all():
         raise PlanningFailure("acquisition optimisation returned non-finite candidates")

@@ -45,7 +45,8 @@ import numpy as np
 import torch
 from scipy.ndimage import uniform_filter
 
-from bathyplan.map.base import MapPosterior
+from bathyplan.map.base import MapPosterior, standardised_mean
+from bathyplan.map.posterior import PointSet
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import Plan, PlanningContext
 from bathyplan.planners.failsafe import (
@@ -110,6 +111,13 @@ class _BOPlanner:
         self._region = (x0 + m, y0 + m, x1 - m, y1 - m) if x1 - x0 > 2 * m and y1 - y0 > 2 * m \
             else (x0, y0, x1, y1)
         self._swept = SweptCells.for_area(area, c.coverage_cell) if c.unswept_as_unseen else None
+        gx0, gy0, gx1, gy1 = area.bounds if c.frontier_to_area_edge else self._region
+        # One grid for every plan: the tree's maps share their kernel rows (PointSet).
+        self._frontier_grid = PointSet(*np.meshgrid(np.arange(gx0, gx1 + 1e-9, _SIGMA_GRID),
+                                                    np.arange(gy0, gy1 + 1e-9, _SIGMA_GRID)))
+        self._frontier_inside = area.contains(self._frontier_grid.x.ravel(),
+                                              self._frontier_grid.y.ravel()
+                                              ).reshape(self._frontier_grid.x.shape)
         self._beams_seen = 0
         self._log = OptimiserLog()  # the current plan's; the tree's callbacks add to it
 
@@ -165,15 +173,13 @@ class _BOPlanner:
         stops at the region never sees it. Points outside the area count as known; a point
         found outside the region is moved onto it."""
         rx0, ry0, rx1, ry1 = self._region
-        x0, y0, x1, y1 = self.area.bounds if self.config.frontier_to_area_edge else self._region
-        xs = np.arange(x0, x1 + 1e-9, _SIGMA_GRID)
-        ys = np.arange(y0, y1 + 1e-9, _SIGMA_GRID)
-        xx, yy = np.meshgrid(xs, ys)
-        _, sigma = belief.posterior.predict_relative(xx, yy)
+        grid = self._frontier_grid
+        xx, yy = grid.x, grid.y
+        at_grid = getattr(belief.posterior, "predict_relative_at", None)
+        _, sigma = at_grid(grid) if callable(at_grid) else belief.posterior.predict_relative(xx, yy)
         sigma = effective_sigma(belief.swept, xx, yy, sigma)
         if self.config.frontier_to_area_edge:
-            sigma = np.where(self.area.contains(xx.ravel(), yy.ravel()).reshape(xx.shape),
-                             sigma, 0.0)
+            sigma = np.where(self._frontier_inside, sigma, 0.0)
             xx, yy = np.clip(xx, rx0, rx1), np.clip(yy, ry0, ry1)
         width = round(2 * self.config.rollout_radius / _SIGMA_GRID) | 1
         dense = uniform_filter(sigma, size=width, mode="nearest")
@@ -267,7 +273,7 @@ class _BOPlanner:
             myopic, _ = optimise_ucb(posterior, self.horizon_bounds(start, root=True), c.beta, 1,
                                      self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
                                      exclude=self._exclusion(start), mean_term=c.mean_term,
-                                     log=self._log)
+                                     log=self._log, closed_form_gradient=c.closed_form_gradient)
             if len(myopic) == 0:
                 raise PlanningFailure("the UCB optimum lies inside the excluded disc")
             myopic_xy = myopic[0]
@@ -388,7 +394,8 @@ class _BOPlanner:
                                      c.beta, c.q - len(pending), self._seed(), c.num_restarts,
                                      c.raw_samples, c.maxiter, c.mc_samples,
                                      exclude=self._exclusion(node.pose), mean_term=c.mean_term,
-                                     log=self._log, pending=pending)
+                                     log=self._log, pending=pending, mc_ftol=c.mc_ftol,
+                                     closed_form_gradient=c.closed_form_gradient)
         candidates = np.vstack([pending, candidates, added])
         if len(candidates) == 0:
             return Expansion([], np.zeros(0), np.zeros(0))
@@ -430,7 +437,7 @@ class _BOPlanner:
         path = DubinsPath([parent.pose, child.pose], self.turning_radius)
         points = swath_points(posterior, path, self.swath, self.config.fantasy_step,
                               self.config.fantasy_across)
-        mean, _ = posterior.predict_standardised(points[:, 0], points[:, 1])
+        mean = standardised_mean(posterior, points[:, 0], points[:, 1])
         swept = belief.swept
         if swept is not None:
             cover = covered_points(posterior, path, self.swath, swept.cell)

@@ -74,6 +74,14 @@ class BOConfig:
             swath, and the side of the cells swept seabed is counted in (m).
         fantasy_step, fantasy_across: fantasised MBES sampling along (m) and across the swath.
         num_restarts, raw_samples, maxiter, mc_samples: ``optimize_acqf`` and qUCB settings.
+        mc_ftol: L-BFGS-B on the Monte Carlo qUCB stops once an iteration improves it by less
+            than this share of its value; 0 (the default) keeps L-BFGS-B's own tolerance,
+            2.2e-9. The 64-sample estimate is itself uncertain by about 1 % of its value
+            (docs/design.md, "Planner time"); the analytic UCB always keeps L-BFGS-B's own.
+        closed_form_gradient: BoTorch's optimiser differentiates the map's joint posterior in
+            closed form rather than by autograd through the kernel: the same values,
+            gradients equal to rounding, faster (off by default: it changes decisions at the
+            rounding level, docs/design.md, "Planner time").
     """
 
     objective: str = "ucb"
@@ -109,6 +117,8 @@ class BOConfig:
     raw_samples: int = 64
     maxiter: int = 30
     mc_samples: int = 64
+    mc_ftol: float = 0.0
+    closed_form_gradient: bool = False
 
     def __post_init__(self) -> None:
         for name in ("q", "max_depth", "heading_initial", "value_across", "fantasy_across",
@@ -134,6 +144,8 @@ class BOConfig:
         if self.unswept_sigma not in UNSWEPT_SIGMAS:
             raise ConfigError(f"BOConfig.unswept_sigma must be one of {UNSWEPT_SIGMAS}, got "
                               f"{self.unswept_sigma!r}")
+        if not 0.0 <= self.mc_ftol < 1.0:
+            raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
         if self.objective not in ("ucb", "variance"):
             raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "
                               f"{self.objective!r}")

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
-from bathyplan.map.base import MapPosterior
+from bathyplan.map.base import MapPosterior, mean_elevation
 from bathyplan.planners.settings import MEAN_TERMS
 from bathyplan.planners.swept import SweptCells, effective_sigma, raised_sigma
 from bathyplan.world.area import SurveyArea
@@ -64,7 +64,7 @@ class SwathModel:
 
     def half_width(self, posterior: MapPosterior, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Half-swath width (m) at local points, from the map's depth there."""
-        nadir, _ = posterior.predict(x, y)
+        nadir = mean_elevation(posterior, x, y)
         half = np.maximum(self.geometry.half_width(self.geometry.sonar_z - nadir),
                           self.min_half_width)
         return np.where(np.isfinite(half), half, self.min_half_width)

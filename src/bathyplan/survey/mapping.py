@@ -46,7 +46,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from bathyplan.errors import DataError
-from bathyplan.map.base import MapModel
+from bathyplan.map.base import MapModel, mean_elevation
 from bathyplan.map.relief import mean_slope
 from bathyplan.map.svgp import DepthPrior, MapConfig, OnlineMap
 from bathyplan.survey.settings import MetricsConfig
@@ -154,13 +154,6 @@ def slope_floor(online_map: MapModel, distance: np.ndarray, near_x: np.ndarray,
     return floor
 
 
-def mean_at(online_map: MapModel, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The map's mean elevation at local points: its ``predict_mean`` where it has one (the
-    built-in map: the same bits without the variance's cost), else ``predict``'s mean."""
-    mean_only = getattr(online_map, "predict_mean", None)
-    return mean_only(x, y) if callable(mean_only) else online_map.predict(x, y)[0]
-
-
 def depth_sigma(online_map: MapModel, x: np.ndarray, y: np.ndarray,
                 beams: BeamDistance | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The map's mean, depth sigma and latent sigma at local points (each the shape of ``x``).
@@ -215,7 +208,7 @@ class GroundTruthEvaluator:
         x, y = self.x[self.sigma_cells], self.y[self.sigma_cells]
         mean, total_std, std = depth_sigma(online_map, x, y, beams)
         if len(x) < len(self.x):
-            mean = mean_at(online_map, self.x, self.y)
+            mean = mean_elevation(online_map, self.x, self.y)
         error = mean - self.truth
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
