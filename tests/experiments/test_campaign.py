@@ -142,6 +142,10 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["acquisitions_retried"]) == pytest.approx(
         sum(g["retried"] for g in logs) / sum(g["acquisitions"] for g in logs))
     assert rows["lawnmower"]["acquisitions_retried"] == ""
+    # Each optimisation evaluates its raw samples, then at least one L-BFGS-B step.
+    assert sum(g["evaluations"] for g in logs) >= 2 * sum(g["acquisitions"] for g in logs)
+    assert float(rows["myopic"]["evaluations_per_acquisition"]) == pytest.approx(
+        sum(g["evaluations"] for g in logs) / sum(g["acquisitions"] for g in logs))
     within = min(m[:, 7].min() for m in my)  # within_2sigma
     assert float(rows["myopic"]["least_within_2sigma"]) == pytest.approx(within)
     assert int(rows["myopic"]["runs_under_calibration_target"]) == sum(

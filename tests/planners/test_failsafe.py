@@ -2,6 +2,7 @@ import inspect
 import warnings
 
 import pytest
+import torch
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.optim import optimize
 
@@ -28,7 +29,17 @@ def test_botorch_retries_are_counted_and_other_warnings_pass_on():
         _botorch_retry(second_try_fails=True)
         warnings.warn("unrelated", UserWarning, stacklevel=2)
     assert log.record() == {"acquisitions": 3, "retried": 2, "failed_twice": 1,
-                            "fit_retries": 0}
+                            "fit_retries": 0, "evaluations": 0}
+
+
+def test_the_calls_of_a_named_acquisition_are_counted_inside_the_block_only():
+    log = OptimiserLog()
+    function = torch.nn.Identity()
+    with log.acquisition(function):
+        for _ in range(3):
+            function(torch.zeros(1))
+    function(torch.zeros(1))
+    assert (log.acquisitions, log.evaluations) == (1, 3)
 
 
 def test_an_optimisation_that_raises_is_still_counted():

@@ -287,10 +287,15 @@ def _optimiser(group: list[dict]) -> dict[str, float]:
     calls = sum(log["acquisitions"] for log in logs)
     if not calls:
         return {"acquisitions_retried": float("nan"), "acquisitions_failed_twice": float("nan"),
-                "fit_retries_per_plan": float("nan")}
+                "fit_retries_per_plan": float("nan"),
+                "evaluations_per_acquisition": float("nan")}
+    counted = [log for log in logs if "evaluations" in log]  # recorded since 2026-12-17
+    counted_calls = sum(log["acquisitions"] for log in counted)
     return {"acquisitions_retried": sum(log["retried"] for log in logs) / calls,
             "acquisitions_failed_twice": sum(log["failed_twice"] for log in logs) / calls,
-            "fit_retries_per_plan": sum(log["fit_retries"] for log in logs) / len(logs)}
+            "fit_retries_per_plan": sum(log["fit_retries"] for log in logs) / len(logs),
+            "evaluations_per_acquisition": (sum(log["evaluations"] for log in counted)
+                                            / counted_calls if counted_calls else float("nan"))}
 
 
 CALIBRATION_TARGET = 0.9
@@ -631,8 +636,9 @@ def write_report(root: Path) -> Path:
                          f"{ceiling} |")
         lines += ["", "| planner | median t_r (s) | its CPU time (s) | wall / simulated time | "
                   "onboard (less the metrics and logs) | CPU / simulated time | acquisitions "
-                  "BoTorch retried (failed twice) | heading fit retries per plan |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "BoTorch retried (failed twice) | heading fit retries per plan | "
+                  "evaluations per acquisition |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
             retried = (f"{100 * row['acquisitions_retried']:.1f} % "
                        f"({100 * row['acquisitions_failed_twice']:.1f} %)"
@@ -642,7 +648,8 @@ def write_report(root: Path) -> Path:
                          f"{_number(row['median_realtime_factor'], 3)} | "
                          f"{_number(row['median_onboard_realtime_factor'], 3)} | "
                          f"{_number(row['median_cpu_realtime_factor'], 3)} | {retried} | "
-                         f"{_number(row['fit_retries_per_plan'], 2)} |")
+                         f"{_number(row['fit_retries_per_plan'], 2)} | "
+                         f"{_number(row['evaluations_per_acquisition'], 1)} |")
         lines += ["", "| planner | least share of cells within 2σ (worst run) | runs with a "
                   f"checkpoint under {100 * CALIBRATION_TARGET:.0f} % | highest RMSE(d) / "
                   "RMSE(0) |", "| --- | --- | --- | --- |"]
@@ -673,7 +680,10 @@ def write_report(root: Path) -> Path:
               "BoTorch's retries: the share of acquisition optimisations it ran again from new "
               "initial conditions after an L-BFGS-B restart failed, and in brackets the share "
               "that failed again (it then keeps the best point found); '—' for runs made "
-              "before plans recorded them. CPU times are the process's own (all its threads): on "
+              "before plans recorded them. Evaluations per acquisition: the calls of the "
+              "acquisition function (a batch of restarts with its gradient, the raw-sample "
+              "batches included) per optimisation ('—' for runs made before 2026-12-17). "
+              "CPU times are the process's own (all its threads): on "
               "a shared machine the wall time also measures what else ran; '—' for runs made "
               "before they were recorded.", ""]
     report = root / "report.md"

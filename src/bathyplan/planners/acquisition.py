@@ -188,7 +188,7 @@ def optimise_ucb(
         acquisition = PenalizedAcquisitionFunction(
             acquisition, DiscPenalty(exclude[:2], exclude[2]), 2.0 * (1.0 + beta**0.5))
     box = torch.as_tensor(bounds, dtype=torch.float64)
-    with (log or OptimiserLog()).acquisition():
+    with (log or OptimiserLog()).acquisition(acquisition):
         candidates, value = optimize_acqf(
             acquisition, bounds=box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
             options=options)

@@ -54,23 +54,30 @@ class OptimiserLog:
         failed_twice: of those, how many failed again (BoTorch kept the best point found).
         fit_retries: fitting attempts of the heading layer's GP that failed (an optimiser
             warning), each followed by another attempt or, after the last, a ModelFittingError.
+        evaluations: calls of the acquisition functions (each a batch of restarts, with its
+            gradient; the raw-sample batches included), where the optimisation named its
+            acquisition: what L-BFGS-B's tolerance (``[bo] mc_ftol``) spends.
     """
 
     acquisitions: int = 0
     retried: int = 0
     failed_twice: int = 0
     fit_retries: int = 0
+    evaluations: int = 0
 
     @contextmanager
-    def acquisition(self) -> Iterator[None]:
-        """Count one acquisition optimisation and the retries BoTorch warns of inside it;
-        other warnings pass on unchanged."""
+    def acquisition(self, function: torch.nn.Module | None = None) -> Iterator[None]:
+        """Count one acquisition optimisation, the calls of its acquisition ``function``, and
+        the retries BoTorch warns of inside it; other warnings pass on unchanged."""
         caught: list[warnings.WarningMessage] = []
+        hook = None if function is None else function.register_forward_hook(self._evaluated)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 yield
         finally:  # also when the optimisation raises: its retries happened all the same
+            if hook is not None:
+                hook.remove()
             self.acquisitions += 1
             messages = [str(w.message) for w in caught]
             self.retried += any(m.startswith(_RETRIED) for m in messages)
@@ -89,6 +96,9 @@ class OptimiserLog:
                 yield
         finally:
             self.fit_retries += sum(issubclass(w.category, OptimizationWarning) for w in caught)
+
+    def _evaluated(self, *_: object) -> None:
+        self.evaluations += 1
 
     def record(self) -> dict[str, int]:
         """The counts, for the plan's record."""
