@@ -147,7 +147,10 @@ def optimise_ucb(
 
     Args:
         bounds: [[x_min, y_min], [x_max, y_max]] in local metres.
-        seed: seeds the raw-sample initialisation and the QMC sampler (no global state).
+        seed: seeds the raw-sample initialisation and the QMC sampler. BoTorch then picks
+            the restarts among the raw samples with torch's global generator: the
+            planners seed that once per plan (``_BOPlanner.plan``); a caller who wants
+            the same result twice seeds it too.
         exclude: (x, y, radius) of a disc the candidates must avoid; candidates the optimiser
             still leaves inside it are dropped.
         mean_term: the UCB's mean term (:data:`~bathyplan.planners.settings.MEAN_TERMS`).
