@@ -131,6 +131,12 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     assert float(rows["myopic"]["median_onboard_realtime_factor"]) == pytest.approx(
         np.median([s["onboard_realtime_factor"] for s in summaries]))
     assert rows["lawnmower"]["median_t_r_s"] == ""  # the lawn-mower times no plan
+    step = {f: s["wall_times_s"]["training"] / s["train_steps"] for f, s in (
+        (f, json.loads((f / "summary.json").read_text())) for f in folders)}
+    in_steps = [p["timing"]["total_s"] / step[f] for f in folders
+                for p in map(json.loads, (f / "plans.jsonl").read_text().splitlines())
+                if p["outcome"] != "initial"]
+    assert float(rows["myopic"]["median_t_r_steps"]) == pytest.approx(np.median(in_steps))
     cpu = [p["timing"]["total_cpu_s"] for f in folders
            for p in map(json.loads, (f / "plans.jsonl").read_text().splitlines())
            if p["outcome"] != "initial"]

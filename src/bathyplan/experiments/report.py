@@ -253,14 +253,25 @@ def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
             "runs_under_sweep_target": under}
 
 
+def _training_step_s(summary: dict) -> float:
+    """Wall time of one map training step in a run (0 when not recorded)."""
+    steps = summary.get("train_steps") or 0
+    training = summary.get("wall_times_s", {}).get("training", 0.0)
+    return training / steps if steps and training > 0 else 0.0
+
+
 def _speed(group: list[dict]) -> dict[str, float]:
-    """Median planning iteration t_r over the plans that timed one, and the median over runs of
+    """Median planning iteration t_r over the plans that timed one (in seconds, and in the
+    same run's map training steps: the host slows both alike), and the median over runs of
     wall over simulated time, whole and onboard (less the metrics and logs; NaN for runs
     recorded before it was)."""
     t_r = [p["timing"]["total_s"] for r in group for p in r["plans"]
            if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
     cpu = [p["timing"]["total_cpu_s"] for r in group for p in r["plans"]
            if p.get("outcome") != "initial" and "total_cpu_s" in p.get("timing", {})]
+    in_steps = [p["timing"]["total_s"] / step for r in group
+                if (step := _training_step_s(r["summary"])) > 0 for p in r["plans"]
+                if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
     whole = [r["summary"].get("realtime_factor") for r in group]
     onboard = [r["summary"].get("onboard_realtime_factor") for r in group]
     whole_cpu = [r["summary"].get("cpu_realtime_factor") for r in group]
@@ -271,6 +282,7 @@ def _speed(group: list[dict]) -> dict[str, float]:
 
     return {"median_t_r_s": median(t_r) if t_r else float("nan"),
             "median_t_r_cpu_s": float(np.median(cpu)) if cpu else float("nan"),
+            "median_t_r_steps": float(np.median(in_steps)) if in_steps else float("nan"),
             "runs_with_cpu_times": sum(
                 any("total_cpu_s" in p.get("timing", {}) for p in r["plans"]) for r in group),
             "median_realtime_factor": median(whole),
@@ -634,17 +646,19 @@ def write_report(root: Path) -> Path:
             lines.append(f"| {row['planner']} | {coverage} | "
                          f"{_number(row['least_distance_to_level_m'], 0)} | {finish} | {use} | "
                          f"{ceiling} |")
-        lines += ["", "| planner | median t_r (s) | its CPU time (s) | wall / simulated time | "
+        lines += ["", "| planner | median t_r (s) | its CPU time (s) | in map steps | "
+                  "wall / simulated time | "
                   "onboard (less the metrics and logs) | CPU / simulated time | acquisitions "
                   "BoTorch retried (failed twice) | heading fit retries per plan | "
                   "evaluations per acquisition |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for row in (r for r in rows if r["scenario"] == scenario):
             retried = (f"{100 * row['acquisitions_retried']:.1f} % "
                        f"({100 * row['acquisitions_failed_twice']:.1f} %)"
                        if np.isfinite(row["acquisitions_retried"]) else "—")
             lines.append(f"| {row['planner']} | {_number(row['median_t_r_s'], 3)} | "
                          f"{_number(row['median_t_r_cpu_s'], 3)} | "
+                         f"{_number(row['median_t_r_steps'], 0)} | "
                          f"{_number(row['median_realtime_factor'], 3)} | "
                          f"{_number(row['median_onboard_realtime_factor'], 3)} | "
                          f"{_number(row['median_cpu_realtime_factor'], 3)} | {retried} | "
@@ -683,9 +697,11 @@ def write_report(root: Path) -> Path:
               "before plans recorded them. Evaluations per acquisition: the calls of the "
               "acquisition function (a batch of restarts with its gradient, the raw-sample "
               "batches included) per optimisation ('—' for runs made before 2026-12-17). "
-              "CPU times are the process's own (all its threads): on "
-              "a shared machine the wall time also measures what else ran; '—' for runs made "
-              "before they were recorded.", ""]
+              "t_r in map steps: each plan's time over its run's wall time per map "
+              "training step (the same computation in every run, so the host's speed "
+              "cancels; at the 20 ms step the map targets, 1 s is 50 steps). CPU times are "
+              "the process's own (all its threads): on a shared machine the wall time also "
+              "measures what else ran; '—' for runs made before they were recorded.", ""]
     report = root / "report.md"
     report.write_text("\n".join(lines))
     return report
