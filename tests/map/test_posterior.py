@@ -166,3 +166,5 @@ def test_a_point_set_predicts_to_the_bit_and_shares_its_rows_only_with_the_same_
     other = dataclasses.replace(child, lengthscale=child.lengthscale * 1.5)
     assert points.rows(other) is not rows
     assert np.array_equal(other.predict_relative_at(points)[1], other.predict_relative(x, y)[1])
+    moved = dataclasses.replace(other, origin=other.origin + 5.0)  # another frame, same tensor
+    assert np.array_equal(moved.predict_relative_at(points)[1], moved.predict_relative(x, y)[1])

@@ -74,23 +74,24 @@ class PointSet:
 
     def __init__(self, x: np.ndarray, y: np.ndarray) -> None:
         self.x, self.y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-        self._source: tuple[torch.Tensor, float, float, int] | None = None
+        self._inducing: torch.Tensor | None = None
+        self._key: tuple = ()
         self._rows: list[torch.Tensor] = []
 
     def rows(self, posterior: SparsePosterior) -> list[torch.Tensor]:
         """The kernel rows against ``posterior``'s inducing points, per prediction batch (the
         batches :meth:`SparsePosterior._predict` takes, so the products round the same)."""
-        source = self._source
-        if (source is None or source[0] is not posterior.inducing
-                or source[1:] != (posterior.lengthscale, posterior.outputscale,
-                                  posterior.batch)):
+        # The inducing tensor by identity (a posterior clones it from the map, and this holds
+        # it, so it cannot be another's); the kernel and the frame by value.
+        key = (posterior.lengthscale, posterior.outputscale, posterior.batch, posterior.scale,
+               tuple(np.asarray(posterior.origin, np.float64)))
+        if self._inducing is not posterior.inducing or self._key != key:
             pts = posterior.normalise(self.x, self.y)
             self._rows = [matern52_predictive(pts[start:start + posterior.batch],
                                               posterior.inducing, posterior.lengthscale,
                                               posterior.outputscale)
                           for start in range(0, len(pts), posterior.batch)]
-            self._source = (posterior.inducing, posterior.lengthscale, posterior.outputscale,
-                            posterior.batch)
+            self._inducing, self._key = posterior.inducing, key
         return self._rows
 
 
