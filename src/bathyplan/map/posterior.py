@@ -31,6 +31,7 @@ SGD steps (the paper's 10.7 s for q maps).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -86,11 +87,7 @@ class PointSet:
         key = (posterior.lengthscale, posterior.outputscale, posterior.batch, posterior.scale,
                tuple(np.asarray(posterior.origin, np.float64)))
         if self._inducing is not posterior.inducing or self._key != key:
-            pts = posterior.normalise(self.x, self.y)
-            self._rows = [matern52_predictive(pts[start:start + posterior.batch],
-                                              posterior.inducing, posterior.lengthscale,
-                                              posterior.outputscale)
-                          for start in range(0, len(pts), posterior.batch)]
+            self._rows = list(posterior.kernel_rows(posterior.normalise(self.x, self.y)))
             self._inducing, self._key = posterior.inducing, key
         return self._rows
 
@@ -239,9 +236,16 @@ class SparsePosterior:
     # --- prediction ---------------------------------------------------------------------
     def predict_standardised(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and std in standardised output units, the shape of ``x``."""
-        mean, var = self._predict(x, y, variance=True)
+        return self._standardised(x, y)
+
+    def _standardised(self, x: np.ndarray, y: np.ndarray,
+                      rows: list[torch.Tensor] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        mean, var = self._predict(x, y, variance=True, rows=rows)
         assert var is not None
         return mean, np.sqrt(np.clip(var, 0.0, None))
+
+    def _relative(self, mean: np.ndarray, std: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (mean - self.constant) / self.prior_std, std / self.prior_std
 
     def predict_standardised_mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """:meth:`predict_standardised`'s mean to the bit, without the variance."""
@@ -255,6 +259,12 @@ class SparsePosterior:
         mean, _ = self._predict(x, y, variance=False)
         return mean * self.output_scale + self.output_mean
 
+    def kernel_rows(self, pts: torch.Tensor) -> Iterator[torch.Tensor]:
+        """K_xu of normalised points (n, 2), one (batch, m) block per prediction batch."""
+        for start in range(0, len(pts), self.batch):
+            yield matern52_predictive(pts[start:start + self.batch], self.inducing,
+                                      self.lengthscale, self.outputscale)
+
     def _predict(self, x: np.ndarray, y: np.ndarray, variance: bool,
                  rows: list[torch.Tensor] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Standardised mean and (with ``variance``) latent variance, the shape of ``x``;
@@ -265,10 +275,8 @@ class SparsePosterior:
         mean = np.empty(len(pts))
         var = np.empty(len(pts)) if variance else None
         with torch.no_grad():
-            for index, start in enumerate(range(0, len(pts), self.batch)):
-                k_xu = rows[index] if rows is not None else matern52_predictive(
-                    pts[start:start + self.batch], self.inducing, self.lengthscale,
-                    self.outputscale)
+            batches = rows if rows is not None else self.kernel_rows(pts)
+            for start, k_xu in zip(range(0, len(pts), self.batch), batches, strict=True):
                 mean[start:start + self.batch] = (self.constant + k_xu @ alpha).double().cpu()
                 if var is not None:
                     var[start:start + self.batch] = (
@@ -285,16 +293,12 @@ class SparsePosterior:
 
     def predict_relative(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Anomaly and sigma in units of the prior sigma (unseen seabed: 0 and 1)."""
-        mean, std = self.predict_standardised(x, y)
-        return (mean - self.constant) / self.prior_std, std / self.prior_std
+        return self._relative(*self.predict_standardised(x, y))
 
     def predict_relative_at(self, points: PointSet) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`predict_relative` at a :class:`PointSet`, to the bit, its kernel rows
         computed once for every posterior that shares these inducing points and kernel."""
-        mean, var = self._predict(points.x, points.y, variance=True, rows=points.rows(self))
-        assert var is not None
-        std = np.sqrt(np.clip(var, 0.0, None))
-        return (mean - self.constant) / self.prior_std, std / self.prior_std
+        return self._relative(*self._standardised(points.x, points.y, points.rows(self)))
 
     def joint_relative(self, points: torch.Tensor, closed_form_gradient: bool = False
                        ) -> tuple[torch.Tensor, torch.Tensor]:
