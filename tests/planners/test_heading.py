@@ -50,3 +50,27 @@ def test_grid_posterior_matches_botorchs_conditioned_model():
             model = model.condition_on_observations(
                 torch.tensor([[theta]], dtype=torch.float64),
                 torch.tensor([[value]], dtype=torch.float64))
+
+
+def test_direct_loss_closure_matches_botorchs_on_gpytorchs_marginal_likelihood():
+    from botorch.optim.closures import get_loss_closure_with_grads
+    from gpytorch.mlls import ExactMarginalLogLikelihood
+
+    from bathyplan.planners.heading import _exact_mll_closure, _periodic_gp
+
+    rng = np.random.default_rng(1)
+    x = torch.as_tensor(rng.uniform(-math.pi, math.pi, (7, 1)))
+    gp = _periodic_gp(x, torch.cos(2 * x))
+    mll = ExactMarginalLogLikelihood(gp.likelihood, gp)
+    mll.train()
+    parameters = {n: p for n, p in mll.named_parameters() if p.requires_grad}
+    assert len(parameters) == 4  # noise, mean, output scale, lengthscale (the period is fixed)
+    for _ in range(3):
+        with torch.no_grad():
+            for p in parameters.values():
+                p.add_(torch.as_tensor(rng.normal(0, 0.5, p.shape)))
+        expected, expected_grads = get_loss_closure_with_grads(mll, parameters)()
+        loss, grads = _exact_mll_closure(mll)()
+        torch.testing.assert_close(loss, expected, rtol=1e-12, atol=0)
+        for g, e in zip(grads, expected_grads, strict=True):
+            torch.testing.assert_close(g, e, rtol=1e-10, atol=1e-14)
