@@ -71,9 +71,7 @@ def _exact_mll_closure(mll: ExactMarginalLogLikelihood) -> ForwardBackwardClosur
     def loss() -> torch.Tensor:
         x, y = model.train_inputs[0], model.train_targets
         n = y.shape[-1]
-        covariance = model.covar_module.forward(x, x)
-        covariance = covariance + model.likelihood.noise * torch.eye(n, dtype=x.dtype)
-        factor = psd_safe_cholesky(covariance)
+        factor = _noisy_cholesky(model.covar_module.forward(x, x), model.likelihood.noise)
         residual = (y - model.mean_module.constant)[:, None]
         half = torch.linalg.solve_triangular(factor, residual, upper=False)
         log_likelihood = (-0.5 * (n * math.log(2 * math.pi) + half.pow(2).sum())
@@ -83,6 +81,13 @@ def _exact_mll_closure(mll: ExactMarginalLogLikelihood) -> ForwardBackwardClosur
         return -log_likelihood / n
 
     return ForwardBackwardClosure(forward=loss, parameters=parameters)
+
+
+def _noisy_cholesky(covariance: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    """Lower Cholesky factor of (n, n) ``covariance`` + ``noise`` I, with GPyTorch's jitter
+    retries (the same factorisation for the fit's loss and the grid posterior)."""
+    eye = torch.eye(covariance.shape[-1], dtype=covariance.dtype)
+    return psd_safe_cholesky(covariance + noise * eye)
 
 
 def _periodic_gp(x: torch.Tensor, y: torch.Tensor) -> SingleTaskGP:
@@ -119,9 +124,7 @@ class _GridPosterior:
     def mean_and_variance(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(g,) posterior mean and variance of the latent function on the grid."""
         with torch.no_grad():
-            train = self._kernel(self._x).to_dense()
-            train = train + self._noise * torch.eye(len(self._x), dtype=train.dtype)
-            factor = torch.linalg.cholesky(train)
+            factor = _noisy_cholesky(self._kernel(self._x).to_dense(), self._noise)
             cross = self._kernel(self._x, self._grid).to_dense()  # (n, g)
             weights = torch.cholesky_solve((self._y - self._mean)[:, None], factor)
             mean = self._mean + (cross.mT @ weights)[:, 0]
