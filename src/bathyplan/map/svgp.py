@@ -70,6 +70,7 @@ import torch
 from linear_operator.utils.errors import NotPSDError
 
 from bathyplan.errors import ConfigError, DataError
+from bathyplan.map import elbo
 from bathyplan.map.posterior import SparsePosterior, matern52
 from bathyplan.world.area import SurveyArea
 
@@ -115,6 +116,9 @@ class MapConfig:
         dtype: ``float32`` or ``float64``.
         prediction_batch: points per batch when predicting; 0 picks it by device (see
             :meth:`prediction_rows`).
+        training_loss: ``direct`` (default): the ELBO computed by :mod:`bathyplan.map.elbo`,
+            GPyTorch's to rounding at about 0.7x of its time a step; ``gpytorch``: GPyTorch's
+            ``VariationalELBO`` itself. With ``natural_gradient`` it is always GPyTorch's.
     """
 
     model: str = "svgp-ui"
@@ -139,6 +143,7 @@ class MapConfig:
     device: str = "cpu"
     dtype: str = "float32"
     prediction_batch: int = 0
+    training_loss: str = "direct"
 
     def __post_init__(self) -> None:
         for name in ("num_inducing", "minibatch"):
@@ -161,6 +166,9 @@ class MapConfig:
             raise ConfigError("MapConfig.inducing_margin must be non-negative")
         if not (math.isfinite(self.steps_per_second) and self.steps_per_second >= 0):
             raise ConfigError("MapConfig.steps_per_second must be non-negative")
+        if self.training_loss not in ("direct", "gpytorch"):
+            raise ConfigError(f"MapConfig.training_loss must be direct or gpytorch, got "
+                              f"{self.training_loss!r}")
         if self.dtype not in ("float32", "float64"):
             raise ConfigError(f"MapConfig.dtype must be float32 or float64, got {self.dtype!r}")
         try:
@@ -341,6 +349,7 @@ class OnlineMap:
         ).to(self.device, self.dtype)
         self.likelihood.noise = min(max(0.01, 2 * noise_low), 0.9)
         self.mll = gpytorch.mlls.VariationalELBO(self.likelihood, self.model, num_data=1)
+        self._direct_loss = cfg.training_loss == "direct" and elbo.supports(self.model)
         variational = list(self.model.variational_strategy._variational_distribution.parameters())
         known = {id(p) for p in variational}
         if not cfg.natural_gradient:
@@ -438,8 +447,12 @@ class OnlineMap:
                 torch.as_tensor(z, dtype=self.dtype, device=self.device))
 
     def _loss(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        # The ELBO's N, which both losses read from the mll.
         self.mll.num_data = (self._size if self._occupied is None
                              else max(1, int(self._occupied.sum())))
+        if self._direct_loss:
+            return elbo.variational_elbo_loss(self.model, self.likelihood, x, z,
+                                              self.mll.num_data)
         return -self.mll(self.model(x), z)
 
     def train(self, steps: int) -> int:
