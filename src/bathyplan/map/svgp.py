@@ -31,9 +31,11 @@ Inducing points are learned and projected back into the area's bounding box (gro
 where no beam will ever be. A fixed grid (``learn_inducing = false``) keeps them spread but was
 measured worse (docs/design.md, "Map").
 
-Training: the minibatch ELBO with M beams drawn uniformly from all N_t beams so far and
-``num_data = N_t`` (not M); each step draws every input afresh from ``N(x_j, Omega_j)`` (uncertain
-inputs; switch off with ``uncertain_inputs = False``), with Adam at ``adam_eps = 1e-4``: with
+Training: the minibatch ELBO (GPyTorch's ``VariationalELBO``, computed by
+:mod:`bathyplan.map.elbo` without GPyTorch's per-call overhead) with M beams drawn uniformly
+from all N_t beams so far and ``num_data`` the number of ``independent_cell`` cells that hold a
+beam (not M); each step draws every input afresh from ``N(x_j, Omega_j)`` (uncertain inputs;
+switch off with ``uncertain_inputs = False``), with Adam at ``adam_eps = 1e-4``: with
 the usual 1e-8, Adam's per-parameter normalisation moved the inducing values that no beam
 constrains by the full step size on gradients of 1e-6, and the map drifted off the prior over
 unsurveyed seabed. ``natural_gradient`` switches the
