@@ -31,15 +31,20 @@ def _value_and_gradients(online, loss):
     return value.detach(), [param.grad.clone() for param in params]
 
 
+def _both_losses(online, num_data=1234):
+    """(value, gradients) of the direct loss and of GPyTorch's ELBO on one minibatch."""
+    x, z = online._minibatch()
+    online.mll.num_data = num_data
+    direct = _value_and_gradients(online, lambda: elbo.variational_elbo_loss(
+        online.model, online.likelihood, x, z, num_data))
+    return direct, _value_and_gradients(online, lambda: -online.mll(online.model(x), z))
+
+
 @pytest.mark.parametrize("learn_inducing", [True, False])
 def test_direct_loss_is_gpytorchs_elbo_value_and_gradients(learn_inducing):
     online = _trained_map(learn_inducing=learn_inducing)
     assert online._direct_loss
-    x, z = online._minibatch()
-    online.mll.num_data = 1234
-    reference = _value_and_gradients(online, lambda: -online.mll(online.model(x), z))
-    direct = _value_and_gradients(
-        online, lambda: elbo.variational_elbo_loss(online.model, online.likelihood, x, z, 1234))
+    direct, reference = _both_losses(online)
     torch.testing.assert_close(direct[0], reference[0], rtol=1e-12, atol=0)
     for ours, theirs in zip(direct[1], reference[1], strict=True):
         torch.testing.assert_close(ours, theirs, rtol=1e-9, atol=1e-12)
@@ -68,11 +73,7 @@ def test_matern_gradient_is_the_derivative():
 
 def test_float32_loss_is_gpytorchs_to_float32_rounding():
     online = _trained_map("float32")
-    x, z = online._minibatch()
-    online.mll.num_data = 1234
-    reference = _value_and_gradients(online, lambda: -online.mll(online.model(x), z))
-    direct = _value_and_gradients(
-        online, lambda: elbo.variational_elbo_loss(online.model, online.likelihood, x, z, 1234))
+    direct, reference = _both_losses(online)
     torch.testing.assert_close(direct[0], reference[0], rtol=1e-5, atol=0)
     for ours, theirs in zip(direct[1], reference[1], strict=True):
         assert float((ours - theirs).norm()) <= 1e-2 * float(theirs.norm()) + 1e-6
