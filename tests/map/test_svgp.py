@@ -170,7 +170,8 @@ def test_a_persistent_failure_restores_the_last_good_state(monkeypatch):
 
 
 @pytest.mark.parametrize("bad", [{"num_inducing": 0}, {"learning_rate": -1.0},
-                                 {"dtype": "float16"}, {"device": "warp-drive"}])
+                                 {"dtype": "float16"}, {"device": "warp-drive"},
+                                 {"training_loss": "fast"}])
 def test_bad_map_settings_are_refused(bad):
     from bathyplan.errors import ConfigError
 
