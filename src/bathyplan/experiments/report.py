@@ -700,7 +700,8 @@ def write_report(root: Path) -> Path:
               "t_r in map steps: each plan's time over its run's wall time per map "
               "training step (the same computation in every run, so the host's speed "
               "cancels; at the 20 ms step the map targets, 1 s is 50 steps; runs made since "
-              "2026-12-18 train on the direct ELBO, whose step takes about 0.8 of GPyTorch's, "
+              "2026-12-18 train on the direct ELBO by default ([map] training_loss), whose step "
+              "takes about 0.8 of GPyTorch's, "
               "so compare map steps only between runs of one kind). CPU times are "
               "the process's own (all its threads): on a shared machine the wall time also "
               "measures what else ran; '—' for runs made before they were recorded.", ""]

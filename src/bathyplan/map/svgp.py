@@ -119,7 +119,7 @@ class MapConfig:
         prediction_batch: points per batch when predicting; 0 picks it by device (see
             :meth:`prediction_rows`).
         training_loss: ``direct`` (default): the ELBO computed by :mod:`bathyplan.map.elbo`,
-            GPyTorch's to rounding at about 0.7x of its time a step; ``gpytorch``: GPyTorch's
+            GPyTorch's to rounding at about 0.8x of its time a step; ``gpytorch``: GPyTorch's
             ``VariationalELBO`` itself. With ``natural_gradient`` it is always GPyTorch's.
     """
 
