@@ -5,8 +5,11 @@ import pytest
 
 from bathyplan.experiments.report import (
     least_sweep_rate,
+    mean_interval,
     platform_lines,
     reach_efficiency,
+    seed_spread,
+    spread_table,
     sweep_bound_of,
     targets_table,
 )
@@ -120,3 +123,42 @@ def test_a_corrupt_sweep_bound_is_not_used(tmp_path):
     assert sweep_bound_of(tmp_path, {}, {}) is None  # and no config.toml to recompute it from
     good = [float(k) for k in range(len(SWEEP_BOUND_SHARES))]
     assert sweep_bound_of(tmp_path, {"sweep_bound_m": good}, {}) == good
+
+
+def test_the_interval_over_seeds_covers_the_mean_as_a_normal_sample_would():
+    rng = np.random.default_rng(3)
+    values = rng.normal(0.45, 0.05, size=40)
+    low, high = mean_interval(values)
+    half = 1.96 * values.std(ddof=1) / math.sqrt(len(values))
+    assert low < values.mean() < high
+    assert (high - low) / 2 == pytest.approx(half, rel=0.2)
+    assert mean_interval(values) == (low, high)  # seeded: the same report twice
+    assert all(math.isnan(v) for v in mean_interval([0.4, 0.5]))  # two seeds say nothing
+    assert mean_interval([0.3, 0.3, 0.3]) == (0.3, 0.3)
+    assert mean_interval([0.3, math.nan, 0.5, 0.4])[0] < 0.4  # NaN (never) is left out
+
+
+def _seeded(seed, finish_at, final):
+    distance = np.array([0.0, 1000.0, 2000.0, 3000.0])
+    rmse = np.where(distance >= finish_at, final, 1.0)
+    return {"seed": f"seed{seed:03d}", "metrics": {"distance_m": distance, "rmse_m": rmse}}
+
+
+def test_the_final_rmse_is_compared_with_the_lawnmowers_of_the_same_seed():
+    lawnmower = [_seeded(k, 3000.0, 0.10 + 0.01 * k) for k in range(4)]
+    group = [_seeded(k, 1000.0 * (1 + k % 2), 0.095 + 0.01 * k) for k in range(5)]
+    spread = seed_spread(group, lawnmower, threshold=0.2, lm_length=4000.0)
+    # Seed 4 has no lawn-mower run to pair with; each pair is 5 mm better.
+    assert spread["paired_seeds"] == 4 and spread["seeds_better_than_lawnmower"] == 4
+    assert spread["final_rmse_diff_m"] == pytest.approx(-0.005)
+    assert spread["final_rmse_diff_ci_low"] == pytest.approx(-0.005)
+    # Savings 0.75 and 0.5 alternate over five seeds: the mean 0.65 lies inside its interval.
+    assert spread["saving_ci_low"] < 0.65 < spread["saving_ci_high"]
+    assert 0.5 <= spread["saving_ci_low"] and spread["saving_ci_high"] <= 0.75
+    row = _row("nonmyopic", saving=0.65, final_rmse_m=0.13, **spread)
+    table = spread_table([_row("lawnmower"), row], "s")
+    assert "| nonmyopic | 65.0 % | [" in table[-1] and "| -0.0050 | [-0.0050, -0.0050] |" in table[-1]
+    assert table[-1].endswith("| 4 of 4 |")
+    line = next(line for line in targets_table([_row("lawnmower"), row], "s") if "saving" in line)
+    assert "65.0 %, 95 % interval over seeds [" in line
+    assert spread_table([row], "s") == []  # nothing to compare with

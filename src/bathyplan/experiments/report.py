@@ -11,6 +11,9 @@
   error gap (final RMSE minus the lawn-mower's) as a share of RMSE(0); final coverage; and the
   share of plans per outcome; the median planning iteration t_r and the median wall over simulated
   time, whole and onboard. Written to ``report.md`` and ``summary.csv``.
+- Intervals over seeds per informative planner: the 95 % interval of its mean saving and of
+  its final RMSE minus the lawn-mower's of the same seed (:func:`seed_spread`), also given
+  beside those two targets.
 - Calibration per scenario and planner: the worst run's least share of cells within 2 sigma
   over its checkpoints (as its ``metrics.csv`` scored it), how many runs have a checkpoint under
   90 %, and the highest RMSE(d) / RMSE(0).
@@ -40,6 +43,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy import stats
 
 from bathyplan.errors import DataError
 from bathyplan.experiments.archive import figure4_moments, nearest_checkpoints
@@ -362,6 +366,69 @@ def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> d
             "saving_ceiling": 1.0 - mean_least / lm_length}
 
 
+CONFIDENCE = 0.95
+"""Confidence level of the intervals over seeds."""
+BOOTSTRAP_RESAMPLES = 9_999
+BOOTSTRAP_SEED = 0
+"""The bootstrap's own seed: a report recomputed from the same runs gives the same intervals."""
+NO_SPREAD = dict.fromkeys(("saving_ci_low", "saving_ci_high", "final_rmse_diff_m",
+                           "final_rmse_diff_ci_low", "final_rmse_diff_ci_high"), float("nan"))
+""":func:`seed_spread` where there is nothing to compare."""
+
+
+def mean_interval(values: list[float] | np.ndarray) -> tuple[float, float]:
+    """The :data:`CONFIDENCE` interval of the mean of ``values`` (one per seed): SciPy's BCa
+    bootstrap, seeded by :data:`BOOTSTRAP_SEED`. (NaN, NaN) for fewer than three values, whose
+    spread says nothing; the value itself twice where all values are equal.
+
+    Seeds are the unit of replication: each is one draw of the navigation noise, the map's
+    minibatches and the planner's restarts, so the interval is what another ten seeds might
+    give, on this host's rounding (docs/design.md, "Reproducibility")."""
+    data = np.asarray(values, dtype=np.float64)
+    data = data[np.isfinite(data)]
+    if len(data) < 3:
+        return float("nan"), float("nan")
+    if np.ptp(data) == 0.0:
+        return float(data[0]), float(data[0])
+    result = stats.bootstrap((data,), np.mean, confidence_level=CONFIDENCE,
+                             n_resamples=BOOTSTRAP_RESAMPLES, method="BCa",
+                             rng=np.random.default_rng(BOOTSTRAP_SEED))
+    low, high = result.confidence_interval
+    return float(low), float(high)
+
+
+def seed_spread(group: list[dict], lawnmower: list[dict], threshold: float,
+                lm_length: float) -> dict[str, float]:
+    """How far the group's means could move with other seeds.
+
+    - The saving (1 - d_finish / ``lm_length``) over the runs that reach ``threshold``: the
+      interval of its mean.
+    - The final RMSE minus the lawn-mower's of the same seed (paired: a seed shares its
+      navigation noise and the map's initialisation across planners): the mean difference and
+      its interval, how many seeds pair and on how many the planner's map ends better.
+    """
+    savings = [1.0 - d / lm_length for r in group
+               if np.isfinite(d := distance_to_finish(r["metrics"], threshold))]
+    low, high = mean_interval(savings)
+    final_lm = {r["seed"]: float(r["metrics"]["rmse_m"][-1]) for r in lawnmower}
+    diffs = [float(r["metrics"]["rmse_m"][-1]) - final_lm[r["seed"]] for r in group
+             if r["seed"] in final_lm]
+    diff_low, diff_high = mean_interval(diffs)
+    return {"saving_ci_low": low, "saving_ci_high": high,
+            "final_rmse_diff_m": float(np.mean(diffs)) if diffs else float("nan"),
+            "final_rmse_diff_ci_low": diff_low, "final_rmse_diff_ci_high": diff_high,
+            "paired_seeds": len(diffs), "seeds_better_than_lawnmower": sum(d < 0 for d in diffs)}
+
+
+def _interval(low: float, high: float, digits: int, signed: bool = False) -> str:
+    """'[low, high]' with ``digits`` decimals (a sign on each with ``signed``); '—' without an
+    interval."""
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return "—"
+    style = f"{'+' if signed else ''}.{digits}f"
+    return f"[{low:{style}}, {high:{style}}]"
+
+
 def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
     """One row per (scenario, planner), means over seeds."""
     rows = []
@@ -370,6 +437,8 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
         rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in group]))
         finish = saving = gap = float("nan")
         efficiency = dict(NO_REACH)
+        spread: dict[str, float] = {**NO_SPREAD, "paired_seeds": 0,
+                                    "seeds_better_than_lawnmower": 0}
         if lawnmower:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
@@ -382,6 +451,8 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             efficiency = reach_efficiency(group, threshold, lm_length)
             if planner == "lawnmower":
                 efficiency["saving_ceiling"] = float("nan")
+            else:
+                spread = seed_spread(group, lawnmower, threshold, lm_length)
         adaptive = runs.get((scenario, "adaptive"))
         saving_adaptive = float("nan")
         if adaptive and planner not in ("lawnmower", "adaptive"):
@@ -401,6 +472,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
             **efficiency,
+            **spread,
             **_calibration(group),
             **_speed(group),
             **_optimiser(group),
@@ -503,16 +575,24 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
     checks: list[tuple[str, str, bool]] = []
     nm, my = by.get("nonmyopic"), by.get("myopic")
     if nm is not None:
+        diff_interval = _interval(nm.get("final_rmse_diff_ci_low", np.nan),
+                                  nm.get("final_rmse_diff_ci_high", np.nan), 4, signed=True)
         checks += [
             ("non-myopic reaches the lawn-mower's level on every seed",
              f"{nm['finished_runs']} of {nm['seeds']}", nm["finished_runs"] == nm["seeds"]),
             (f"non-myopic mean saving ≥ {100 * SAVING_TARGET:.0f} %",
              (f"{100 * nm['saving']:.1f} %" if np.isfinite(nm["saving"]) else "never")
+             + (f", {100 * CONFIDENCE:.0f} % interval over seeds "
+                f"{_interval(100 * nm['saving_ci_low'], 100 * nm['saving_ci_high'], 1)} %"
+                if np.isfinite(nm.get("saving_ci_low", np.nan)) else "")
              + (f" (ceiling at the coverage it needed: {100 * ceiling:.1f} %)"
                 if np.isfinite(ceiling := nm.get("saving_ceiling", np.nan)) else ""),
              bool(nm["saving"] >= SAVING_TARGET)),
             ("non-myopic final RMSE no worse than the lawn-mower's",
-             f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m",
+             f"{nm['final_rmse_m']:.4f} m against {lawnmower['final_rmse_m']:.4f} m"
+             + (f"; same seed: {nm['final_rmse_diff_m']:+.4f} m, {100 * CONFIDENCE:.0f} % "
+                f"interval {diff_interval} m"
+                if np.isfinite(nm.get("final_rmse_diff_ci_low", np.nan)) else ""),
              nm["final_rmse_m"] <= lawnmower["final_rmse_m"]),
             (f"non-myopic median t_r ≤ {T_R_TARGET_S:g} s",
              f"{nm['median_t_r_s']:.2f} s (CPU {_number(nm['median_t_r_cpu_s'], 2)} s, "
@@ -544,6 +624,34 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
     lines += [f"| {what} | {figure} | {'met' if ok else '**missed**'} |"
               for what, figure, ok in checks]
     return [*lines, ""]
+
+
+def spread_table(rows: list[dict], scenario: str) -> list[str]:
+    """Markdown lines: per informative planner on ``scenario``, the interval over seeds of its
+    mean saving and of its final RMSE minus the lawn-mower's of the same seed
+    (:func:`seed_spread`). Empty without a lawn-mower or another planner."""
+    chosen = [r for r in rows if r["scenario"] == scenario and r["planner"] != "lawnmower"]
+    if not chosen or not any(r["scenario"] == scenario and r["planner"] == "lawnmower"
+                             for r in rows):
+        return []
+    lines = ["", f"Over seeds: {100 * CONFIDENCE:.0f} % intervals of the means (SciPy's BCa "
+             f"bootstrap, {BOOTSTRAP_RESAMPLES:,} resamples, seeds as the replicates; '—' "
+             "under three seeds). The final RMSE is compared with the lawn-mower's of the same "
+             "seed:", "",
+             "| planner | saving (runs that reach) | its interval | final RMSE minus the "
+             "lawn-mower's (m) | its interval (m) | seeds ending better than the lawn-mower |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for row in chosen:
+        saving = f"{100 * row['saving']:.1f} %" if np.isfinite(row["saving"]) else "never"
+        diff = (f"{row['final_rmse_diff_m']:+.4f}" if np.isfinite(row["final_rmse_diff_m"])
+                else "—")
+        lines.append(
+            f"| {row['planner']} | {saving} | "
+            f"{_interval(100 * row['saving_ci_low'], 100 * row['saving_ci_high'], 1)} % | "
+            f"{diff} | "
+            f"{_interval(row['final_rmse_diff_ci_low'], row['final_rmse_diff_ci_high'], 4, signed=True)}"
+            f" | {row['seeds_better_than_lawnmower']} of {row['paired_seeds']} |")
+    return lines
 
 
 def timing_table(runs: dict[tuple[str, str], list[dict]]) -> list[tuple[str, str, str]]:
@@ -646,6 +754,7 @@ def write_report(root: Path) -> Path:
             lines.append(f"| {row['planner']} | {coverage} | "
                          f"{_number(row['least_distance_to_level_m'], 0)} | {finish} | {use} | "
                          f"{ceiling} |")
+        lines += spread_table(rows, scenario)
         lines += ["", "| planner | median t_r (s) | its CPU time (s) | in map steps | "
                   "wall / simulated time | "
                   "onboard (less the metrics and logs) | CPU / simulated time | acquisitions "
