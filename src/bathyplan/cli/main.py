@@ -93,6 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="report.md, figures and summary.csv of a campaign")
     report.add_argument("campaign_dir", type=Path)
 
+    compare = sub.add_parser("compare", help="two campaigns seed by seed: reach, final RMSE and "
+                                             "t_r, with intervals over the seeds")
+    compare.add_argument("base_dir", type=Path, help="the campaign to compare against")
+    compare.add_argument("other_dir", type=Path)
+    compare.add_argument("--out", type=Path, help="also write the Markdown to this file")
+
     archive = sub.add_parser("archive", help="a campaign's light copy (summaries, metrics, plans): "
                                              "for sharing, committing or resuming")
     archive.add_argument("campaign_dir", type=Path)
@@ -257,6 +263,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from bathyplan.experiments.compare import write_comparison
+
+    print(write_comparison(args.base_dir, args.other_dir, args.out))
+    return 0
+
+
 def cmd_archive(args: argparse.Namespace) -> int:
     from bathyplan.experiments.archive import archive_campaign
 
@@ -295,7 +308,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bathyplan`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     commands = {"survey": cmd_survey, "scenarios": cmd_scenarios, "evaluate": cmd_evaluate,
-                "campaign": cmd_campaign, "report": cmd_report, "archive": cmd_archive,
+                "campaign": cmd_campaign, "report": cmd_report, "compare": cmd_compare,
+                "archive": cmd_archive,
                 "export": cmd_export,
                 "animate": cmd_animate}
     try:

@@ -56,8 +56,10 @@ TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "conditio
           ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
 
 
-def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
-    """Finished runs grouped by (scenario, planner): metrics, summary and plans of each."""
+def load_runs(root: Path, derived: bool = True) -> dict[tuple[str, str], list[dict]]:
+    """Finished runs grouped by (scenario, planner): metrics, summary and plans of each, and
+    with ``derived`` their error bands and sweep bounds (recomputed and kept in a run's folder
+    where its summary lacks them; without ``derived`` both are None and nothing is written)."""
     runs: dict[tuple[str, str], list[dict]] = {}
     bounds: dict[str, list[float] | None] = {}
     for summary_path in sorted(root.glob("*/*/seed*/summary.json")):
@@ -69,8 +71,8 @@ def load_runs(root: Path) -> dict[tuple[str, str], list[dict]]:
         runs.setdefault((scenario, planner), []).append({
             "seed": folder.name, "metrics": read_metrics(folder / "metrics.csv"),
             "summary": summary, "plans": read_plans(folder / "plans.jsonl"),
-            "error_bands": error_bands(folder, summary),
-            "sweep_bound": sweep_bound_of(folder, summary, bounds)})
+            "error_bands": error_bands(folder, summary) if derived else None,
+            "sweep_bound": sweep_bound_of(folder, summary, bounds) if derived else None})
     if not runs:
         raise DataError(f"{root} holds no finished runs with metrics")
     return runs
@@ -420,7 +422,7 @@ def seed_spread(group: list[dict], lawnmower: list[dict], threshold: float,
             "paired_seeds": len(diffs), "seeds_better_than_lawnmower": sum(d < 0 for d in diffs)}
 
 
-def _interval(low: float, high: float, digits: int, signed: bool = False) -> str:
+def interval_text(low: float, high: float, digits: int, signed: bool = False) -> str:
     """'[low, high]' with ``digits`` decimals (a sign on each with ``signed``); '—' without an
     interval."""
     if not (np.isfinite(low) and np.isfinite(high)):
@@ -575,7 +577,7 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
     checks: list[tuple[str, str, bool]] = []
     nm, my = by.get("nonmyopic"), by.get("myopic")
     if nm is not None:
-        diff_interval = _interval(nm.get("final_rmse_diff_ci_low", np.nan),
+        diff_interval = interval_text(nm.get("final_rmse_diff_ci_low", np.nan),
                                   nm.get("final_rmse_diff_ci_high", np.nan), 4, signed=True)
         checks += [
             ("non-myopic reaches the lawn-mower's level on every seed",
@@ -583,7 +585,7 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
             (f"non-myopic mean saving ≥ {100 * SAVING_TARGET:.0f} %",
              (f"{100 * nm['saving']:.1f} %" if np.isfinite(nm["saving"]) else "never")
              + (f", {100 * CONFIDENCE:.0f} % interval over seeds "
-                f"{_interval(100 * nm['saving_ci_low'], 100 * nm['saving_ci_high'], 1)} %"
+                f"{interval_text(100 * nm['saving_ci_low'], 100 * nm['saving_ci_high'], 1)} %"
                 if np.isfinite(nm.get("saving_ci_low", np.nan)) else "")
              + (f" (ceiling at the coverage it needed: {100 * ceiling:.1f} %)"
                 if np.isfinite(ceiling := nm.get("saving_ceiling", np.nan)) else ""),
@@ -647,9 +649,9 @@ def spread_table(rows: list[dict], scenario: str) -> list[str]:
                 else "—")
         lines.append(
             f"| {row['planner']} | {saving} | "
-            f"{_interval(100 * row['saving_ci_low'], 100 * row['saving_ci_high'], 1)} % | "
+            f"{interval_text(100 * row['saving_ci_low'], 100 * row['saving_ci_high'], 1)} % | "
             f"{diff} | "
-            f"{_interval(row['final_rmse_diff_ci_low'], row['final_rmse_diff_ci_high'], 4, signed=True)}"
+            f"{interval_text(row['final_rmse_diff_ci_low'], row['final_rmse_diff_ci_high'], 4, signed=True)}"
             f" | {row['seeds_better_than_lawnmower']} of {row['paired_seeds']} |")
     return lines
 

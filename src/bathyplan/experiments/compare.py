@@ -1,0 +1,231 @@
+"""``bathyplan compare BASE OTHER``: two campaigns on the same scenarios, seed by seed.
+
+Deciding whether a setting or a change of code helps means comparing two campaigns, and a seed's
+outcome moves with the host's rounding as much as with many changes (docs/design.md,
+"Reproducibility"). So the comparison is paired: for each scenario and planner the two
+campaigns share, the runs of the same seed are set side by side, and the differences (OTHER
+minus BASE) get an interval over the seeds (:func:`~bathyplan.experiments.report.mean_interval`).
+
+- The level is BASE's lawn-mower level on that scenario (its mean final RMSE + 1 % of RMSE(0)),
+  or OTHER's where BASE has no lawn-mower: both campaigns are judged by one yardstick.
+- Per pair: where each run first reaches the level ("never" if not), its final RMSE, its least
+  share of cells within 2 sigma and its median planning time t_r.
+- Per planner: how many of the paired seeds reach the level in each; the mean difference of
+  the reach distance (over the seeds both reach) and of the final RMSE, each with its interval;
+  the median t_r of each.
+- What differs between the two: the settings of their first paired runs (``config.toml``) and
+  their computing platforms, since a platform of other rounding alone gives other samples.
+
+Only the two campaigns' run folders are read; nothing is written there.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bathyplan.errors import DataError
+from bathyplan.experiments.report import (
+    CONFIDENCE,
+    FINISH_MARGIN,
+    distance_to_finish,
+    interval_text,
+    load_runs,
+    mean_interval,
+)
+from bathyplan.survey.outputs import platform_label
+
+Runs = dict[tuple[str, str], list[dict]]
+
+
+def level(runs: Runs, scenario: str) -> float | None:
+    """The lawn-mower level of ``scenario`` in ``runs``: the lawn-mower's mean final RMSE plus
+    :data:`~bathyplan.experiments.report.FINISH_MARGIN` of its mean RMSE(0); None without
+    lawn-mower runs."""
+    lawnmower = runs.get((scenario, "lawnmower"))
+    if not lawnmower:
+        return None
+    final = np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower])
+    rmse0 = np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower])
+    return float(final + FINISH_MARGIN * rmse0)
+
+
+def _median_t_r(run: dict) -> float:
+    times = [p["timing"]["total_s"] for p in run["plans"]
+             if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
+    return float(np.median(times)) if times else math.nan
+
+
+def _least_within_2sigma(run: dict) -> float:
+    within = run["metrics"].get("within_2sigma")
+    return float(np.min(within)) if within is not None and len(within) else math.nan
+
+
+def paired_rows(base: list[dict], other: list[dict], threshold: float | None
+                ) -> list[dict[str, Any]]:
+    """One row per seed in both groups (sorted by seed): reach distance (NaN if never or
+    without a level), final RMSE, least share within 2 sigma and median t_r of each side."""
+    by_seed = {r["seed"]: r for r in other}
+    rows = []
+    for run in sorted(base, key=lambda r: r["seed"]):
+        twin = by_seed.get(run["seed"])
+        if twin is None:
+            continue
+        row: dict[str, Any] = {"seed": run["seed"]}
+        for side, r in (("base", run), ("other", twin)):
+            row[f"{side}_reach_m"] = (distance_to_finish(r["metrics"], threshold)
+                                      if threshold is not None else math.nan)
+            row[f"{side}_final_m"] = float(r["metrics"]["rmse_m"][-1])
+            row[f"{side}_within_2sigma"] = _least_within_2sigma(r)
+            row[f"{side}_t_r_s"] = _median_t_r(r)
+        rows.append(row)
+    return rows
+
+
+def paired_summary(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """Over the paired seeds: reaches on each side, the mean reach difference (OTHER minus
+    BASE, over the seeds both reach) and the mean final-RMSE difference, with their
+    intervals, and each side's median of the runs' median t_r."""
+    reach = [r["other_reach_m"] - r["base_reach_m"] for r in rows
+             if np.isfinite(r["other_reach_m"]) and np.isfinite(r["base_reach_m"])]
+    final = [r["other_final_m"] - r["base_final_m"] for r in rows]
+    reach_low, reach_high = mean_interval(reach)
+    final_low, final_high = mean_interval(final)
+
+    def median(key: str) -> float:
+        values = [r[key] for r in rows if np.isfinite(r[key])]
+        return float(np.median(values)) if values else math.nan
+
+    return {"pairs": len(rows),
+            "base_reaches": int(sum(np.isfinite(r["base_reach_m"]) for r in rows)),
+            "other_reaches": int(sum(np.isfinite(r["other_reach_m"]) for r in rows)),
+            "both_reach": len(reach),
+            "reach_diff_m": float(np.mean(reach)) if reach else math.nan,
+            "reach_diff_low_m": reach_low, "reach_diff_high_m": reach_high,
+            "final_diff_m": float(np.mean(final)) if final else math.nan,
+            "final_diff_low_m": final_low, "final_diff_high_m": final_high,
+            "base_t_r_s": median("base_t_r_s"), "other_t_r_s": median("other_t_r_s")}
+
+
+def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
+
+
+def settings_difference(base_folder: Path, other_folder: Path) -> list[str]:
+    """``section.key: BASE -> OTHER`` for each setting that differs between two runs'
+    ``config.toml`` ('absent' where one run has no such setting: made before it existed).
+    Empty when neither run has a readable ``config.toml``."""
+    tables: list[dict[str, Any] | None] = []
+    for folder in (base_folder, other_folder):
+        try:
+            tables.append(_flatten(tomllib.loads((folder / "config.toml").read_text())))
+        except (OSError, tomllib.TOMLDecodeError):
+            tables.append(None)
+    base, other = tables
+    if base is None or other is None:
+        return [] if base is None and other is None else ["a run has no readable config.toml"]
+    lines = []
+    for key in sorted(set(base) | set(other)):
+        if key == "survey.seed" or base.get(key) == other.get(key):
+            continue
+        lines.append(f"{key}: {base.get(key, 'absent')!r} -> {other.get(key, 'absent')!r}"
+                     .replace("'absent'", "absent"))
+    return lines
+
+
+def _reach(value: float) -> str:
+    return f"{value:,.0f}" if np.isfinite(value) else "never"
+
+
+def _figure(value: float, style: str) -> str:
+    return f"{value:{style}}" if np.isfinite(value) else "—"
+
+
+def compare_campaigns(base_dir: Path, other_dir: Path) -> list[str]:
+    """Markdown lines comparing ``other_dir`` with ``base_dir`` (see the module docstring).
+
+    Raises:
+        DataError: a folder holds no finished runs, or the two share no scenario, planner and
+            seed.
+    """
+    base, other = load_runs(base_dir, derived=False), load_runs(other_dir, derived=False)
+    shared = sorted(set(base) & set(other))
+    pairs = {key: paired_rows(base[key], other[key], None) for key in shared}
+    if not any(pairs.values()):
+        raise DataError(f"{base_dir} and {other_dir} share no scenario, planner and seed")
+    lines = [f"# {other_dir} against {base_dir}", "",
+             "Paired by seed; differences are OTHER minus BASE, with "
+             f"{100 * CONFIDENCE:.0f} % intervals over the seeds (BCa bootstrap; '—' under "
+             "three seeds). Reach: the first distance at the lawn-mower level of BASE "
+             "(of OTHER where BASE has no lawn-mower).", ""]
+    platforms = {side: sorted({platform_label(r["summary"].get("platform"))
+                               for key in shared for r in runs[key]})
+                 for side, runs in (("BASE", base), ("OTHER", other))}
+    for side, labels in platforms.items():
+        lines.append(f"- {side} platforms: {'; '.join(labels)}")
+    if platforms["BASE"] != platforms["OTHER"]:
+        lines.append("- The platforms differ: a seed's runs round differently there, so a "
+                     "difference is the change's and the host's together.")
+    # Per planner, from its first pair: campaigns often link another campaign's baselines.
+    for planner in sorted({p for _, p in shared}):
+        scenario, planner = next(key for key in shared if key[1] == planner and pairs[key])
+        folder = f"{scenario}/{planner}/{pairs[(scenario, planner)][0]['seed']}"
+        changed = settings_difference(base_dir / folder, other_dir / folder)
+        lines.append(f"- Settings that differ, {planner} ({folder}): "
+                     + ("; ".join(f"`{c}`" for c in changed) if changed else "none"))
+    lines.append("")
+    for scenario in sorted({s for s, _ in shared}):
+        threshold = level(base, scenario)
+        source = "BASE"
+        if threshold is None:
+            threshold, source = level(other, scenario), "OTHER"
+        where = (f"level {threshold:.4f} m ({source}'s lawn-mower)" if threshold is not None
+                 else "no lawn-mower in either: no reach")
+        lines += [f"## {scenario}: {where}", "",
+                  "| planner | pairs | reach, BASE / OTHER | reach difference (m) | its interval "
+                  "(m) | final RMSE difference (m) | its interval (m) | median t_r, BASE / "
+                  "OTHER (s) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        details = []
+        for planner in sorted(p for s, p in shared if s == scenario):
+            rows = paired_rows(base[(scenario, planner)], other[(scenario, planner)], threshold)
+            if not rows:
+                continue
+            s = paired_summary(rows)
+            lines.append(
+                f"| {planner} | {s['pairs']} | {s['base_reaches']} / {s['other_reaches']} | "
+                f"{_figure(s['reach_diff_m'], '+,.0f')} "
+                f"({s['both_reach']} both) | "
+                f"{interval_text(s['reach_diff_low_m'], s['reach_diff_high_m'], 0, signed=True)} | "
+                f"{_figure(s['final_diff_m'], '+.4f')} | "
+                f"{interval_text(s['final_diff_low_m'], s['final_diff_high_m'], 4, signed=True)} | "
+                f"{_figure(s['base_t_r_s'], '.2f')} / {_figure(s['other_t_r_s'], '.2f')} |")
+            details += [f"| {planner} | {r['seed']} | {_reach(r['base_reach_m'])} / "
+                        f"{_reach(r['other_reach_m'])} | {r['base_final_m']:.4f} / "
+                        f"{r['other_final_m']:.4f} | "
+                        f"{_figure(100 * r['base_within_2sigma'], '.2f')} / "
+                        f"{_figure(100 * r['other_within_2sigma'], '.2f')} | "
+                        f"{_figure(r['base_t_r_s'], '.2f')} / {_figure(r['other_t_r_s'], '.2f')} |"
+                        for r in rows]
+        lines += ["", "| planner | seed | reach (m), BASE / OTHER | final RMSE (m) | least "
+                  "within 2σ (%) | median t_r (s) |", "| --- | --- | --- | --- | --- | --- |",
+                  *details, ""]
+    return lines
+
+
+def write_comparison(base_dir: Path, other_dir: Path, out: Path | None = None) -> str:
+    """The comparison as Markdown; also written to ``out`` when given."""
+    text = "\n".join(compare_campaigns(base_dir, other_dir))
+    if out is not None:
+        out.write_text(text)
+    return text
