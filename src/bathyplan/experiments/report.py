@@ -405,9 +405,10 @@ def seed_spread(group: list[dict], lawnmower: list[dict], threshold: float,
 
     - The saving (1 - d_finish / ``lm_length``) over the runs that reach ``threshold``: the
       interval of its mean.
-    - The final RMSE minus the lawn-mower's of the same seed (paired: a seed shares its
-      navigation noise and the map's initialisation across planners): the mean difference and
-      its interval, how many seeds pair and on how many the planner's map ends better.
+    - The final RMSE minus the lawn-mower's of the same seed (paired: a seed gives every
+      planner the same random streams, the map's initial inducing points among them): the
+      mean difference and its interval, how many seeds pair and on how many the planner's map
+      ends better.
     """
     savings = [1.0 - d / lm_length for r in group
                if np.isfinite(d := distance_to_finish(r["metrics"], threshold))]
@@ -578,7 +579,7 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
     nm, my = by.get("nonmyopic"), by.get("myopic")
     if nm is not None:
         diff_interval = interval_text(nm.get("final_rmse_diff_ci_low", np.nan),
-                                  nm.get("final_rmse_diff_ci_high", np.nan), 4, signed=True)
+                                      nm.get("final_rmse_diff_ci_high", np.nan), 4, signed=True)
         checks += [
             ("non-myopic reaches the lawn-mower's level on every seed",
              f"{nm['finished_runs']} of {nm['seeds']}", nm["finished_runs"] == nm["seeds"]),
