@@ -89,7 +89,7 @@ def test_campaigns_without_a_shared_seed_are_refused_in_one_line(tmp_path, capsy
     assert main(["compare", str(tmp_path / "a"), str(tmp_path / "missing")]) == 2
 
 
-def test_the_comparison_is_written_where_asked_and_nothing_else(tmp_path, capsys):
+def test_the_comparison_and_its_figure_are_written_where_asked_and_nothing_else(tmp_path, capsys):
     base, other = tmp_path / "base", tmp_path / "other"
     _campaign(base, [(1000.0, 0.1, 1.0)] * 3)
     _campaign(other, [(1000.0, 0.1, 1.0)] * 3)
@@ -98,5 +98,10 @@ def test_the_comparison_is_written_where_asked_and_nothing_else(tmp_path, capsys
     assert main(["compare", str(base), str(other), "--out", str(out)]) == 0
     assert out.read_text().startswith(f"# {other} against {base}")
     assert "Settings that differ, nonmyopic (s/nonmyopic/seed000): none" in capsys.readouterr().out
+    figure = out.with_suffix(".png")
+    assert "![Seed by seed](comparison.png)" in out.read_text()
+    assert figure.stat().st_size > 5000
     after = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
-    assert after == sorted([*before, out.relative_to(tmp_path)])
+    assert after == sorted([*before, out.relative_to(tmp_path), figure.relative_to(tmp_path)])
+    assert main(["compare", str(base), str(other)]) == 0  # no --out: nothing written
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == after

@@ -15,6 +15,8 @@ minus BASE) get an interval over the seeds (:func:`~bathyplan.experiments.report
   the median t_r of each.
 - What differs between the two: the settings of their first paired runs (``config.toml``) and
   their computing platforms, since a platform of other rounding alone gives other samples.
+- With an output file, a figure beside it: each seed's reach and final RMSE, BASE against
+  OTHER.
 
 Only the two campaigns' run folders are read; nothing is written there.
 """
@@ -26,6 +28,10 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 import numpy as np
 
 from bathyplan.errors import DataError
@@ -152,8 +158,60 @@ def _figure(value: float, style: str) -> str:
     return f"{value:{style}}" if np.isfinite(value) else "—"
 
 
-def compare_campaigns(base_dir: Path, other_dir: Path) -> list[str]:
-    """Markdown lines comparing ``other_dir`` with ``base_dir`` (see the module docstring).
+def _levels(base: Runs, other: Runs, scenario: str) -> tuple[float | None, str]:
+    """The scenario's level and whose lawn-mower set it (BASE's, else OTHER's)."""
+    threshold = level(base, scenario)
+    if threshold is not None:
+        return threshold, "BASE"
+    return level(other, scenario), "OTHER"
+
+
+def reach_figure(paired: dict[tuple[str, str], list[dict[str, Any]]], path: Path) -> None:
+    """Per scenario, each paired seed's reach (top) and final RMSE (bottom), BASE against
+    OTHER, one colour per planner; a run that never reaches sits on the frame's far edge."""
+    scenarios = sorted({s for s, _ in paired})
+    fig, axes = plt.subplots(2, len(scenarios), figsize=(5 * len(scenarios), 9.5),
+                             squeeze=False)
+    for column, scenario in enumerate(scenarios):
+        groups = {p: rows for (s, p), rows in sorted(paired.items()) if s == scenario and rows}
+        reaches = [r[k] for rows in groups.values() for r in rows
+                   for k in ("base_reach_m", "other_reach_m") if np.isfinite(r[k])]
+        missing = any(not np.isfinite(r[k]) for rows in groups.values() for r in rows
+                      for k in ("base_reach_m", "other_reach_m"))
+        edge = (1.08 * max(reaches) if reaches else 1.0) if missing else None
+        for row, (key, label, never) in enumerate((("reach_m", "reach (m)", edge),
+                                                   ("final_m", "final RMSE (m)", None))):
+            ax = axes[row, column]
+            for planner, rows in groups.items():
+                xs = np.array([r[f"base_{key}"] for r in rows])
+                ys = np.array([r[f"other_{key}"] for r in rows])
+                if never is not None:
+                    xs, ys = np.where(np.isfinite(xs), xs, never), np.where(np.isfinite(ys),
+                                                                            ys, never)
+                ax.scatter(xs, ys, label=planner, s=28, alpha=0.8)
+            low, high = ax.get_xlim()
+            low, high = min(low, ax.get_ylim()[0]), max(high, ax.get_ylim()[1])
+            ax.plot([low, high], [low, high], color="grey", lw=0.8, zorder=0)
+            if never is not None:
+                ax.axhline(never, color="grey", ls=":", lw=0.8)
+                ax.axvline(never, color="grey", ls=":", lw=0.8)
+                ax.text(never, low, " never", rotation=90, va="bottom", fontsize=8)
+            ax.set_xlim(low, high)
+            ax.set_ylim(low, high)
+            ax.set_aspect("equal")
+            ax.set_xlabel(f"BASE: {label}")
+            ax.set_ylabel(f"OTHER: {label}")
+            ax.set_title(f"{scenario}: {label}, one point per seed", fontsize=9)
+        axes[0, column].legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def compare_campaigns(base_dir: Path, other_dir: Path, figure: Path | None = None
+                      ) -> list[str]:
+    """Markdown lines comparing ``other_dir`` with ``base_dir`` (see the module docstring);
+    with ``figure``, also :func:`reach_figure` there, linked from the text.
 
     Raises:
         DataError: a folder holds no finished runs, or the two share no scenario, planner and
@@ -161,8 +219,9 @@ def compare_campaigns(base_dir: Path, other_dir: Path) -> list[str]:
     """
     base, other = load_runs(base_dir, derived=False), load_runs(other_dir, derived=False)
     shared = sorted(set(base) & set(other))
-    pairs = {key: paired_rows(base[key], other[key], None) for key in shared}
-    if not any(pairs.values()):
+    paired = {key: paired_rows(base[key], other[key], _levels(base, other, key[0])[0])
+              for key in shared}
+    if not any(paired.values()):
         raise DataError(f"{base_dir} and {other_dir} share no scenario, planner and seed")
     lines = [f"# {other_dir} against {base_dir}", "",
              "Paired by seed; differences are OTHER minus BASE, with "
@@ -179,17 +238,17 @@ def compare_campaigns(base_dir: Path, other_dir: Path) -> list[str]:
                      "difference is the change's and the host's together.")
     # Per planner, from its first pair: campaigns often link another campaign's baselines.
     for planner in sorted({p for _, p in shared}):
-        scenario, planner = next(key for key in shared if key[1] == planner and pairs[key])
-        folder = f"{scenario}/{planner}/{pairs[(scenario, planner)][0]['seed']}"
+        scenario, planner = next(key for key in shared if key[1] == planner and paired[key])
+        folder = f"{scenario}/{planner}/{paired[(scenario, planner)][0]['seed']}"
         changed = settings_difference(base_dir / folder, other_dir / folder)
         lines.append(f"- Settings that differ, {planner} ({folder}): "
                      + ("; ".join(f"`{c}`" for c in changed) if changed else "none"))
     lines.append("")
+    if figure is not None:
+        reach_figure(paired, figure)
+        lines += [f"![Seed by seed]({figure.name})", ""]
     for scenario in sorted({s for s, _ in shared}):
-        threshold = level(base, scenario)
-        source = "BASE"
-        if threshold is None:
-            threshold, source = level(other, scenario), "OTHER"
+        threshold, source = _levels(base, other, scenario)
         where = (f"level {threshold:.4f} m ({source}'s lawn-mower)" if threshold is not None
                  else "no lawn-mower in either: no reach")
         lines += [f"## {scenario}: {where}", "",
@@ -198,7 +257,7 @@ def compare_campaigns(base_dir: Path, other_dir: Path) -> list[str]:
                   "OTHER (s) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         details = []
         for planner in sorted(p for s, p in shared if s == scenario):
-            rows = paired_rows(base[(scenario, planner)], other[(scenario, planner)], threshold)
+            rows = paired[(scenario, planner)]
             if not rows:
                 continue
             s = paired_summary(rows)
@@ -224,8 +283,15 @@ def compare_campaigns(base_dir: Path, other_dir: Path) -> list[str]:
 
 
 def write_comparison(base_dir: Path, other_dir: Path, out: Path | None = None) -> str:
-    """The comparison as Markdown; also written to ``out`` when given."""
-    text = "\n".join(compare_campaigns(base_dir, other_dir))
-    if out is not None:
-        out.write_text(text)
+    """The comparison as Markdown; with ``out``, also written there, with its figure beside
+    it (``out`` with the suffix ``.png``). Without ``out`` nothing is written."""
+    figure = out.with_suffix(".png") if out is not None else None
+    try:
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        text = "\n".join(compare_campaigns(base_dir, other_dir, figure))
+        if out is not None:
+            out.write_text(text)
+    except OSError as exc:
+        raise DataError(f"cannot write the comparison to {out}: {exc}") from None
     return text
