@@ -11,7 +11,8 @@ of at most 5 s.
 It times one qUCB evaluation with its gradient (what BoTorch's optimiser repeats about 40 times
 per tree expansion) with the planner's ``DenseGPyTorchPosterior`` against BoTorch's
 ``GPyTorchPosterior`` on the same map and batches, as a ratio, and checks that both give the
-same values and gradients to the bit (``--acquisition-evals 0`` skips it).
+same values and gradients to the bit (``--acquisition-evals 0`` skips it); then the same
+operations on plain tensors, which tells what BoTorch's per-call machinery costs.
 
 It also conditions a map (the trained kernel and inducing points, q at the prior) on real and
 fantasised beams both ways: the closed form used by the tree, and the slow way (GPyTorch's ELBO
@@ -47,6 +48,7 @@ from botorch.acquisition import qUpperConfidenceBound
 from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
+from linear_operator.utils.cholesky import psd_safe_cholesky
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import BathyplanError, ConfigError
@@ -149,6 +151,40 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
         print(f"    batch {batch:>2} x q 3: GPyTorchPosterior {base:.3f} ms, "
               f"DenseGPyTorchPosterior {dense:.3f} ms, {dense / base:.2f}x; "
               f"{'the same' if same else 'OTHER'} values and gradients")
+        # BoTorch's share: the same operations on plain tensors (not what the planner runs).
+        samples = acquisition.raw_acqf.sampler.base_samples.reshape(64, 3)
+
+        def plain(points=points, samples=samples):
+            x = points.clone().requires_grad_(True)
+            value = _plain_qucb(posterior, x, samples, 100.0, centre, 30.0, 22.0)
+            (gradient,) = torch.autograd.grad(value.sum(), x)
+            return value.detach(), gradient
+
+        v2, g2 = plain()
+        repeats = []
+        for _ in range(5):
+            t0 = time.process_time()
+            for _ in range(evals):
+                plain()
+            repeats.append((time.process_time() - t0) / evals * 1e3)
+        print(f"    the same operations on plain tensors: {statistics.median(repeats):.3f} ms, "
+              f"{statistics.median(repeats) / dense:.2f}x DenseGPyTorchPosterior's; values "
+              f"within {float((v1 - v2).abs().max() / v1.abs().max()):.0e}, gradients within "
+              f"{float((g1 - g2).abs().max() / g1.abs().max()):.0e} (relative)")
+
+
+def _plain_qucb(posterior, x, samples, beta, centre, radius, weight) -> torch.Tensor:
+    """The planner's penalised qUCB (no mean term) at (b, q, 2) points ``x`` with (n, q) base
+    samples, as BoTorch computes it, on plain tensors: what its per-call machinery costs."""
+    mean, covariance = posterior.joint_relative(x)
+    q = covariance.shape[-1]
+    covariance = covariance + 1e-6 * torch.eye(q, dtype=covariance.dtype)
+    root = psd_safe_cholesky(covariance)
+    draws = (root @ samples.T + (mean * 0.0).unsqueeze(-1)).permute(2, 0, 1).contiguous()
+    average = draws.mean(dim=0)
+    ucb = (average + math.sqrt(beta * math.pi / 2) * (draws - average).abs()).amax(-1).mean(0)
+    disc = torch.linalg.vector_norm(x - torch.tensor(centre, dtype=x.dtype), dim=-1)
+    return ucb - weight * torch.clamp(1.0 - disc / radius, min=0.0).sum(-1)
 
 
 def main() -> None:
