@@ -12,7 +12,9 @@ It times one qUCB evaluation with its gradient (what BoTorch's optimiser repeats
 per tree expansion) with the planner's ``DenseGPyTorchPosterior`` against BoTorch's
 ``GPyTorchPosterior`` on the same map and batches, as a ratio, and checks that both give the
 same values and gradients to the bit (``--acquisition-evals 0`` skips it); then the same
-operations on plain tensors, which tells what BoTorch's per-call machinery costs.
+operations on plain tensors, which tells what BoTorch's per-call machinery costs, and one call
+of ten restarts against five calls of two (what batching the tree's five depth-1 optimisations
+into one would save).
 
 It also conditions a map (the trained kernel and inducing points, q at the prior) on real and
 fantasised beams both ways: the closed form used by the tree, and the slow way (GPyTorch's ELBO
@@ -119,7 +121,8 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
     centre = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
     generator = torch.Generator().manual_seed(0)
     print(f"One qUCB evaluation with its gradient ({evals} per repeat, CPU time, median of 5):")
-    for batch in (64, 2):
+    dense_ms = {}
+    for batch in (64, 10, 2):
         unit = torch.rand(batch, 3, 2, generator=generator, dtype=torch.float64)
         points = torch.tensor([x0, y0], dtype=torch.float64) + unit * torch.tensor(
             [x1 - x0, y1 - y0], dtype=torch.float64)
@@ -148,6 +151,7 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
         (v0, g0), (v1, g1) = results.values()
         same = torch.equal(v0, v1) and torch.equal(g0, g1)
         base, dense = times.values()
+        dense_ms[batch] = dense
         print(f"    batch {batch:>2} x q 3: GPyTorchPosterior {base:.3f} ms, "
               f"DenseGPyTorchPosterior {dense:.3f} ms, {dense / base:.2f}x; "
               f"{'the same' if same else 'OTHER'} values and gradients")
@@ -171,6 +175,10 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
               f"{statistics.median(repeats) / dense:.2f}x DenseGPyTorchPosterior's; values "
               f"within {float((v1 - v2).abs().max() / v1.abs().max()):.0e}, gradients within "
               f"{float((g1 - g2).abs().max() / g1.abs().max()):.0e} (relative)")
+    # The tree's five depth-1 expansions optimise independently, two restarts each: one call
+    # for all ten restarts against five calls (the rows of a batch round as a batch does).
+    print(f"    ten restarts in one call against five calls of two: {dense_ms[10]:.3f} ms "
+          f"against {5 * dense_ms[2]:.3f} ms, {dense_ms[10] / (5 * dense_ms[2]):.2f}x")
 
 
 def _plain_qucb(posterior, x, samples, beta, centre, radius, weight) -> torch.Tensor:
