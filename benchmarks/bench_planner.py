@@ -141,13 +141,7 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
                 return value.detach(), gradient
 
             results[label] = once()
-            repeats = []
-            for _ in range(5):
-                t0 = time.process_time()
-                for _ in range(evals):
-                    once()
-                repeats.append((time.process_time() - t0) / evals * 1e3)
-            times[label] = statistics.median(repeats)
+            times[label] = _median_ms(once, evals)
         (v0, g0), (v1, g1) = results.values()
         same = torch.equal(v0, v1) and torch.equal(g0, g1)
         base, dense = times.values()
@@ -165,20 +159,26 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
             return value.detach(), gradient
 
         v2, g2 = plain()
-        repeats = []
-        for _ in range(5):
-            t0 = time.process_time()
-            for _ in range(evals):
-                plain()
-            repeats.append((time.process_time() - t0) / evals * 1e3)
-        print(f"    the same operations on plain tensors: {statistics.median(repeats):.3f} ms, "
-              f"{statistics.median(repeats) / dense:.2f}x DenseGPyTorchPosterior's; values "
+        plain_ms = _median_ms(plain, evals)
+        print(f"    the same operations on plain tensors: {plain_ms:.3f} ms, "
+              f"{plain_ms / dense:.2f}x DenseGPyTorchPosterior's; values "
               f"within {float((v1 - v2).abs().max() / v1.abs().max()):.0e}, gradients within "
               f"{float((g1 - g2).abs().max() / g1.abs().max()):.0e} (relative)")
     # The tree's five depth-1 expansions optimise independently, two restarts each: one call
     # for all ten restarts against five calls (the rows of a batch round as a batch does).
     print(f"    ten restarts in one call against five calls of two: {dense_ms[10]:.3f} ms "
           f"against {5 * dense_ms[2]:.3f} ms, {dense_ms[10] / (5 * dense_ms[2]):.2f}x")
+
+
+def _median_ms(call, evals: int) -> float:
+    """Median over 5 repeats of the CPU milliseconds per call of ``call`` (``evals`` a repeat)."""
+    repeats = []
+    for _ in range(5):
+        t0 = time.process_time()
+        for _ in range(evals):
+            call()
+        repeats.append((time.process_time() - t0) / evals * 1e3)
+    return statistics.median(repeats)
 
 
 def _plain_qucb(posterior, x, samples, beta, centre, radius, weight) -> torch.Tensor:
