@@ -97,7 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
                                              "t_r, with intervals over the seeds")
     compare.add_argument("base_dir", type=Path, help="the campaign to compare against")
     compare.add_argument("other_dir", type=Path)
-    compare.add_argument("--out", type=Path, help="also write the Markdown to this file")
+    compare.add_argument("--out", type=Path, help="also write the Markdown to this file, and "
+                         "its figure beside it (the same name, .png)")
 
     archive = sub.add_parser("archive", help="a campaign's light copy (summaries, metrics, plans): "
                                              "for sharing, committing or resuming")

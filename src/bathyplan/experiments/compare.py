@@ -37,11 +37,12 @@ import numpy as np
 from bathyplan.errors import DataError
 from bathyplan.experiments.report import (
     CONFIDENCE,
-    FINISH_MARGIN,
     distance_to_finish,
     interval_text,
+    lawnmower_level,
     load_runs,
     mean_interval,
+    plan_times,
 )
 from bathyplan.survey.outputs import platform_label
 
@@ -49,20 +50,14 @@ Runs = dict[tuple[str, str], list[dict]]
 
 
 def level(runs: Runs, scenario: str) -> float | None:
-    """The lawn-mower level of ``scenario`` in ``runs``: the lawn-mower's mean final RMSE plus
-    :data:`~bathyplan.experiments.report.FINISH_MARGIN` of its mean RMSE(0); None without
-    lawn-mower runs."""
+    """The lawn-mower level of ``scenario`` in ``runs``
+    (:func:`~bathyplan.experiments.report.lawnmower_level`); None without lawn-mower runs."""
     lawnmower = runs.get((scenario, "lawnmower"))
-    if not lawnmower:
-        return None
-    final = np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower])
-    rmse0 = np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower])
-    return float(final + FINISH_MARGIN * rmse0)
+    return lawnmower_level(lawnmower) if lawnmower else None
 
 
 def _median_t_r(run: dict) -> float:
-    times = [p["timing"]["total_s"] for p in run["plans"]
-             if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
+    times = plan_times(run["plans"])
     return float(np.median(times)) if times else math.nan
 
 

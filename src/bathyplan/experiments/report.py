@@ -244,6 +244,20 @@ def least_sweep_rate(metrics: dict[str, np.ndarray], area_m2: float, window: flo
     return float(min(rates)) if rates else float("nan")
 
 
+def lawnmower_level(lawnmower: list[dict]) -> float:
+    """The level a planner must reach: the lawn-mower runs' mean final RMSE plus
+    :data:`FINISH_MARGIN` of their mean RMSE(0)."""
+    final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
+    rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
+    return final + FINISH_MARGIN * rmse0
+
+
+def plan_times(plans: list[dict], key: str = "total_s") -> list[float]:
+    """``timing[key]`` of the plans that timed it, less the initial plan (no planning)."""
+    return [p["timing"][key] for p in plans
+            if p.get("outcome") != "initial" and key in p.get("timing", {})]
+
+
 def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
     """Median path length over straight-line distance, new seabed swept per metre, and the
     least sweep rate over 200 m before 90 % coverage (worst run)."""
@@ -271,13 +285,10 @@ def _speed(group: list[dict]) -> dict[str, float]:
     same run's map training steps: the host slows both alike), and the median over runs of
     wall over simulated time, whole and onboard (less the metrics and logs; NaN for runs
     recorded before it was)."""
-    t_r = [p["timing"]["total_s"] for r in group for p in r["plans"]
-           if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
-    cpu = [p["timing"]["total_cpu_s"] for r in group for p in r["plans"]
-           if p.get("outcome") != "initial" and "total_cpu_s" in p.get("timing", {})]
-    in_steps = [p["timing"]["total_s"] / step for r in group
-                if (step := _training_step_s(r["summary"])) > 0 for p in r["plans"]
-                if p.get("outcome") != "initial" and "total_s" in p.get("timing", {})]
+    t_r = [t for r in group for t in plan_times(r["plans"])]
+    cpu = [t for r in group for t in plan_times(r["plans"], "total_cpu_s")]
+    in_steps = [t / step for r in group if (step := _training_step_s(r["summary"])) > 0
+                for t in plan_times(r["plans"])]
     whole = [r["summary"].get("realtime_factor") for r in group]
     onboard = [r["summary"].get("onboard_realtime_factor") for r in group]
     whole_cpu = [r["summary"].get("cpu_realtime_factor") for r in group]
@@ -446,7 +457,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
             lm_rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
-            threshold = lm_final + FINISH_MARGIN * lm_rmse0
+            threshold = lawnmower_level(lawnmower)
             finishes = [distance_to_finish(r["metrics"], threshold) for r in group]
             finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
             saving = 1.0 - finish / lm_length if planner != "lawnmower" else float("nan")
