@@ -52,6 +52,7 @@ def inputs(tmp_path_factory):
         "polygon_string": (f'[scenario]\nbathymetry = "{t / "grid.npy"}"\ncell_size = 1\n'
                            'polygon = "x"\n'),
         "bathymetry_number": "[scenario]\nbathymetry = 5\narea = [0, 10, 0, 10]\n",
+        "named_area": '[scenario]\nname = "synthetic"\narea = [0, 100, 0, 100]\n',
     }
     for name, text in tomls.items():
         (t / f"{name}.toml").write_text(text)
@@ -134,6 +135,8 @@ CASES = {
     "scenario and bathymetry": ([*SYN, "--bathymetry", "{t}/grid.npy", "--area", "0,1,0,1"],
                                 "not both"),
     "unknown flag": ([*SYN, "--frobnicate"], "unrecognized arguments"),
+    "area with a named scenario": ([*SYN, "--area", "0,100,0,100"], "--area applies only"),
+    "cell size with a named scenario": ([*SYN, "--cell-size", "2"], "--cell-size applies only"),
     # TOML
     "missing TOML": ([*SYN, "--config", "{t}/missing.toml"], "not found"),
     "malformed TOML": ([*SYN, "--config", "{t}/malformed.toml"], "not valid TOML"),
@@ -147,6 +150,8 @@ CASES = {
     "string area": ([*SURVEY, "--config", "{t}/area_string.toml"], "area"),
     "string polygon": ([*SURVEY, "--config", "{t}/polygon_string.toml"], "polygon"),
     "number for a path": ([*SURVEY, "--config", "{t}/bathymetry_number.toml"], "bathymetry"),
+    "another area for a named scenario": ([*SURVEY, "--config", "{t}/named_area.toml"],
+                                          "differs from the named scenario"),
     # output folders
     "--out under a file": ([*SYN, "--out", "{t}/a_file/run"], "not a folder"),
     "--out not empty": ([*SYN, "--out", "{t}/foreign"], "--overwrite"),

@@ -4,7 +4,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from bathyplan.cli.main import main
+from bathyplan.cli.main import _resolve_scenario, build_parser, main
 
 FAST = ["--beams", "16", "--ping-rate", "2", "--no-progress", "--inducing", "16",
         "--steps-per-second", "0.5", "--metrics-interval", "200", "--stride", "8"]
@@ -34,6 +34,13 @@ def test_survey_writes_the_run_folder(tmp_path):
     assert est.shape[0] == true.shape[0] > 400 / 0.8 - 2
     assert (out / "survey.png").stat().st_size > 10_000
     assert len((out / "plans.jsonl").read_text().splitlines()) == 2
+    # Given back as --config, the run's own config.toml (which records the named area) is
+    # the same scenario.
+    args = build_parser().parse_args(["survey", "--config", str(out / "config.toml"),
+                                      "--out", str(tmp_path / "again")])
+    again = _resolve_scenario(args, config["scenario"], seed=3)
+    assert again.name == "synthetic" and again.area.vertices == tuple(
+        tuple(v) for v in config["scenario"]["polygon"])
 
 
 def test_user_bathymetry_with_polygon_area_and_toml(tmp_path):

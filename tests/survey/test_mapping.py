@@ -107,6 +107,28 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     assert 0.0 < share < 1.0 and len(terciles) == 3 and all(np.isfinite(terciles))
 
 
+def test_evaluate_reads_a_user_grid_as_the_survey_did(tmp_path, monkeypatch):
+    """A depth-positive-down array with its cell size: ``evaluate``, run from elsewhere,
+    rebuilds the same seabed from the run's config.toml (file, cell size and sign)."""
+    rows, cols = np.mgrid[0:200, 0:200]
+    np.save(tmp_path / "depths.npy", (12.0 + 0.04 * cols + np.sin(rows / 9.0)).astype("f4"))
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "run"
+    assert main(["survey", "--bathymetry", "depths.npy", "--cell-size", "0.5",
+                 "--depth-positive-down", "--area", "10,90,10,90", "--budget", "150",
+                 "--out", str(out), "--beams", "16", "--ping-rate", "2", "--no-progress",
+                 "--inducing", "16", "--steps-per-second", "0.5", "--metrics-interval", "50",
+                 "--stride", "4", "--no-figure"]) == 0
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["evaluate", str(out), "--stride", "4"]) == 0
+    metrics = read_metrics(out / "metrics.csv")
+    again = read_metrics(out / "metrics_stride4.csv")
+    assert metrics["rmse_m"][0] > 0.5  # the prior is far off: the seabed's sign was kept
+    np.testing.assert_allclose(again["rmse_m"], metrics["rmse_m"], rtol=1e-5)
+
+
 def test_sigma_tells_surveyed_from_unsurveyed_seabed_after_a_third_of_the_lines(fast_config):
     scenario = load_scenario("synthetic")
     length = make_planner("lawnmower", scenario, fast_config).pattern_length(scenario.start)

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+import numpy as np
+
 from bathyplan.config import RunConfig, check_value_type, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
 from bathyplan.world.area import SurveyArea, parse_area
@@ -147,30 +149,39 @@ def _numbers(where: str, value: Any, count: int | None = None) -> list[float]:
     return [float(v) for v in value]
 
 
+def _table_area(table: dict[str, Any]) -> SurveyArea | None:
+    """The [scenario] table's ``area`` (a rectangle) or ``polygon``; ``None`` without either."""
+    if "area" in table:
+        return SurveyArea.rectangle(*_numbers("area", table["area"], 4))
+    if "polygon" not in table:
+        return None
+    vertices = table["polygon"]
+    if not isinstance(vertices, list):
+        raise ConfigError(f"[scenario] polygon must be a list of [x, y] pairs, got {vertices!r}")
+    pairs = (_numbers("polygon vertex", v, 2) for v in vertices)
+    return SurveyArea(tuple((x, y) for x, y in pairs))
+
+
 def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int) -> Scenario:
     for key, kind in (("name", str), ("bathymetry", str), ("source", str), ("positive_down", bool)):
         if key in table and not isinstance(table[key], kind):
             raise ConfigError(f"[scenario] {key} must be a {kind.__name__}, got {table[key]!r}")
-    from_file = table.get("bathymetry") or table.get("source")
+    # A run's config.toml records a named scenario's data file as ``source`` beside its
+    # name: the name wins there, and ``source`` is the file only of a user's scenario.
+    named = table.get("name") in NAMED_SCENARIOS and "bathymetry" not in table
+    from_file = table.get("bathymetry") or (None if named else table.get("source"))
     bathymetry = args.bathymetry or (None if args.scenario else from_file)
     name = args.scenario or (None if bathymetry else table.get("name"))
     if args.scenario and args.bathymetry:
         raise ConfigError("give either --scenario or --bathymetry, not both")
     if name:
-        return load_scenario(name, seed=seed)
+        scenario = load_scenario(name, seed=seed)
+        _check_named_area(args, table, scenario)
+        return scenario
     if not bathymetry:
         raise ConfigError("give --scenario NAME, or --bathymetry FILE with --area")
-    if args.area:
-        area = parse_area(args.area)
-    elif "area" in table:
-        area = SurveyArea.rectangle(*_numbers("area", table["area"], 4))
-    elif "polygon" in table:
-        vertices = table["polygon"]
-        if not isinstance(vertices, list):
-            raise ConfigError(f"[scenario] polygon must be a list of [x, y] pairs, got {vertices!r}")
-        pairs = (_numbers("polygon vertex", v, 2) for v in vertices)
-        area = SurveyArea(tuple((x, y) for x, y in pairs))
-    else:
+    area = parse_area(args.area) if args.area else _table_area(table)
+    if area is None:
         raise ConfigError("a bathymetry file needs a survey area (--area)")
     cell_size = args.cell_size if args.cell_size is not None else table.get("cell_size")
     if cell_size is not None:
@@ -179,6 +190,33 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
     label = table.get("name") if not args.bathymetry else None
     return user_scenario(bathymetry, area, cell_size=cell_size, positive_down=positive_down,
                          name=label)
+
+
+def _check_named_area(args: argparse.Namespace, table: dict[str, Any], scenario: Scenario
+                      ) -> None:
+    """Refuse what a named scenario would silently ignore: the file options on the command
+    line, and a TOML area other than its own (a run's ``config.toml`` records the named
+    area, and may be given back as ``--config``)."""
+    given = [flag for flag, value in (("--area", args.area), ("--cell-size", args.cell_size),
+                                      ("--depth-positive-down", args.depth_positive_down))
+             if value not in (None, False)]
+    on_file = Path(scenario.source).is_file()
+    if given:
+        verb = "applies" if len(given) == 1 else "apply"
+        hint = (f" (for another area on its seabed, give its file: --bathymetry "
+                f"{scenario.source} --area ...)" if on_file else "")
+        raise ConfigError(f"{', '.join(given)} {verb} only to --bathymetry; the named scenario "
+                          f"{scenario.name} has its own area and grid{hint}")
+    other = _table_area(table)
+    if other is None:
+        return
+    mine = np.asarray(scenario.area.vertices)
+    theirs = np.asarray(other.vertices)
+    if theirs.shape != mine.shape or not np.allclose(theirs, mine):
+        hint = "; for another area on its seabed, give its file as [scenario] bathymetry" \
+            if on_file else ""
+        raise ConfigError(f"[scenario] area differs from the named scenario {scenario.name}'s "
+                          f"({scenario.area.describe()}){hint}")
 
 
 def cmd_survey(args: argparse.Namespace) -> int:

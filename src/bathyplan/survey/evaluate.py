@@ -44,9 +44,12 @@ def load_run_scenario(run_dir: Path) -> tuple[Scenario, RunConfig]:
     try:
         area = SurveyArea(tuple((float(x), float(y)) for x, y in table["polygon"]))
         source = str(table["source"])
+        cell_size = None if table.get("cell_size") is None else float(table["cell_size"])
+        positive_down = bool(table.get("positive_down", False))
     except (KeyError, TypeError, ValueError):
         raise DataError(f"{path}: the [scenario] table has no valid polygon and source") from None
-    return user_scenario(source, area, name=name), config
+    return user_scenario(source, area, cell_size=cell_size, positive_down=positive_down,
+                         name=name), config
 
 
 def checkpoint_files(run_dir: Path) -> list[tuple[float, Path]]:

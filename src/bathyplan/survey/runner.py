@@ -36,13 +36,19 @@ def scenario_sweep_bound(scenario: Scenario, config: RunConfig) -> list[float]:
 
 
 def scenario_record(scenario: Scenario) -> dict[str, Any]:
-    """The scenario as written to ``config.toml``, with the CRS and cell size of the grid the
-    survey actually used (after any reprojection; informative, not read back)."""
-    return {"name": scenario.name, "source": scenario.source,
-            "polygon": [list(v) for v in scenario.area.vertices],
-            "start": [scenario.start.x, scenario.start.y, scenario.start.yaw],
-            "grid_crs": crs_name(scenario.bathymetry.georef.crs_wkt) or "local metres",
-            "grid_cell_size_m": scenario.bathymetry.cell_size}
+    """The scenario as written to ``config.toml``: what reads its file again (``source``, and
+    the ``cell_size`` and ``positive_down`` it was read with, where given), so that
+    ``evaluate`` and ``--config`` rebuild it; and the CRS and cell size of the grid the survey
+    actually used (after any reprojection; informative, not read back)."""
+    record: dict[str, Any] = {"name": scenario.name, "source": scenario.source}
+    if scenario.cell_size is not None:
+        record["cell_size"] = scenario.cell_size
+    if scenario.positive_down:
+        record["positive_down"] = True
+    return record | {"polygon": [list(v) for v in scenario.area.vertices],
+                     "start": [scenario.start.x, scenario.start.y, scenario.start.yaw],
+                     "grid_crs": crs_name(scenario.bathymetry.georef.crs_wkt) or "local metres",
+                     "grid_cell_size_m": scenario.bathymetry.cell_size}
 
 
 def settings_fingerprint(scenario_name: str, planner_name: str, config: RunConfig) -> str:

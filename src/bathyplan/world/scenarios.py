@@ -39,7 +39,11 @@ class Scenario:
         bathymetry: the ground truth.
         area: the survey area (validated against the ground truth).
         start: the vehicle's starting (estimated) pose.
-        source: where the bathymetry came from (file path or ``synthetic``).
+        source: where the bathymetry came from (absolute file path, or the procedural
+            seabed's name).
+        cell_size: the cell size the file was read with, where it needed one (point clouds,
+            arrays without one).
+        positive_down: the file holds depths, not elevations.
     """
 
     name: str
@@ -47,6 +51,8 @@ class Scenario:
     area: SurveyArea
     start: Pose
     source: str
+    cell_size: float | None = None
+    positive_down: bool = False
 
     def describe(self) -> str:
         """One-line description."""
@@ -129,4 +135,4 @@ def user_scenario(
     bathymetry = load_bathymetry(path, cell_size=cell_size, positive_down=positive_down)
     area.validate_against(bathymetry)
     return Scenario(name or Path(path).stem, bathymetry, area, start or default_start(area),
-                    str(path))
+                    str(Path(path).resolve()), cell_size, positive_down)
