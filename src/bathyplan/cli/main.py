@@ -29,7 +29,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="bathyplan", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="bathyplan", description=__doc__.splitlines()[0].replace("``", ""))
     sub = parser.add_subparsers(dest="command", required=True)
 
     survey = sub.add_parser("survey", help="simulate one survey and write its run folder")
