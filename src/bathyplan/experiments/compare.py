@@ -222,10 +222,13 @@ def compare_campaigns(base_dir: Path, other_dir: Path, figure: Path | None = Non
              "Paired by seed; differences are OTHER minus BASE, with "
              f"{100 * CONFIDENCE:.0f} % intervals over the seeds (BCa bootstrap; '—' under "
              "three seeds). Reach: the first distance at the lawn-mower level of BASE "
-             "(of OTHER where BASE has no lawn-mower). Where the two runs of a seed round "
-             "differently (another change, setting or host), they are independent draws, "
-             "pairing removes little of the spread, and the intervals are narrower than "
-             "the truth (docs/design.md, \"Intervals over seeds\").", ""]
+             "(of OTHER where BASE has no lawn-mower). The intervals are over seeds, on "
+             "each campaign's own rounding. Where the two runs of a seed round differently "
+             "(another change, setting or host), pairing removes little of the spread, and "
+             "neither campaign's rounding is a draw the intervals see: a host alone has "
+             "moved most seeds of a campaign one way, so an interval that excludes zero "
+             "may still hold the rounding's effect as well as the change's "
+             "(docs/design.md, \"Intervals over seeds\").", ""]
     platforms = {side: sorted({platform_label(r["summary"].get("platform"))
                                for key in shared for r in runs[key]})
                  for side, runs in (("BASE", base), ("OTHER", other))}
