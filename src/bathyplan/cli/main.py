@@ -16,6 +16,7 @@ import numpy as np
 
 from bathyplan.config import RunConfig, check_value_type, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
+from bathyplan.world import datacache
 from bathyplan.world.area import SurveyArea, parse_area
 from bathyplan.world.scenarios import NAMED_SCENARIOS, Scenario, load_scenario, user_scenario
 
@@ -175,9 +176,8 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
     if args.scenario and args.bathymetry:
         raise ConfigError("give either --scenario or --bathymetry, not both")
     if name:
-        scenario = load_scenario(name, seed=seed)
-        _check_named_area(args, table, scenario)
-        return scenario
+        _check_named_area(args, table, name)
+        return load_scenario(name, seed=seed)
     if not bathymetry:
         raise ConfigError("give --scenario NAME, or --bathymetry FILE with --area")
     area = parse_area(args.area) if args.area else _table_area(table)
@@ -192,31 +192,32 @@ def _resolve_scenario(args: argparse.Namespace, table: dict[str, Any], seed: int
                          name=label)
 
 
-def _check_named_area(args: argparse.Namespace, table: dict[str, Any], scenario: Scenario
-                      ) -> None:
-    """Refuse what a named scenario would silently ignore: the file options on the command
-    line, and a TOML area other than its own (a run's ``config.toml`` records the named
-    area, and may be given back as ``--config``)."""
-    given = [flag for flag, value in (("--area", args.area), ("--cell-size", args.cell_size),
-                                      ("--depth-positive-down", args.depth_positive_down))
-             if value not in (None, False)]
-    on_file = Path(scenario.source).is_file()
+def _check_named_area(args: argparse.Namespace, table: dict[str, Any], name: str) -> None:
+    """Refuse, before any data is read, what the named scenario ``name`` would silently
+    ignore: the file options on the command line, and a TOML area other than its own (a run's
+    ``config.toml`` records the named area, and may be given back as ``--config``)."""
+    spec = NAMED_SCENARIOS.get(name)
+    if spec is None:
+        return  # load_scenario names the choices
+    given = [flag for flag, value in (("--area", args.area), ("--cell-size", args.cell_size))
+             if value is not None]
+    if args.depth_positive_down:
+        given.append("--depth-positive-down")
+    hint = "" if spec.data is None else (
+        f"; for another area on its seabed, give its file, "
+        f"{datacache.cache_dir() / spec.data.name}, as --bathymetry")
     if given:
         verb = "applies" if len(given) == 1 else "apply"
-        hint = (f" (for another area on its seabed, give its file: --bathymetry "
-                f"{scenario.source} --area ...)" if on_file else "")
-        raise ConfigError(f"{', '.join(given)} {verb} only to --bathymetry; the named scenario "
-                          f"{scenario.name} has its own area and grid{hint}")
+        raise ConfigError(f"{', '.join(given)} {verb} only to --bathymetry: the named scenario "
+                          f"{name} has its own area and grid{hint}")
     other = _table_area(table)
     if other is None:
         return
-    mine = np.asarray(scenario.area.vertices)
-    theirs = np.asarray(other.vertices)
+    own = SurveyArea.rectangle(*spec.area)
+    mine, theirs = np.asarray(own.vertices), np.asarray(other.vertices)
     if theirs.shape != mine.shape or not np.allclose(theirs, mine):
-        hint = "; for another area on its seabed, give its file as [scenario] bathymetry" \
-            if on_file else ""
-        raise ConfigError(f"[scenario] area differs from the named scenario {scenario.name}'s "
-                          f"({scenario.area.describe()}){hint}")
+        raise ConfigError(f"[scenario] area differs from the named scenario {name}'s "
+                          f"({own.describe()}){hint}")
 
 
 def cmd_survey(args: argparse.Namespace) -> int:
