@@ -822,9 +822,9 @@ def write_report(root: Path) -> Path:
               "batches included) per optimisation ('—' for runs made before 2026-12-17). "
               "t_r in map steps: each plan's time over its run's wall time per map "
               "training step (the same computation in every run, so the host's speed "
-              "cancels; at the 20 ms step the map targets, 1 s is 50 steps; runs made since "
-              "2026-12-18 train on the direct ELBO by default ([map] training_loss), whose step "
-              "takes about 0.8 of GPyTorch's, "
+              "cancels; at the 20 ms step the map targets, 1 s is 50 steps; runs trained on "
+              "the direct ELBO ([map] training_loss = \"direct\" in their config.toml, the "
+              "default of 2026-12-18 only) take about 0.8 of GPyTorch's time a step, "
               "so compare map steps only between runs of one kind). CPU times are "
               "the process's own (all its threads): on a shared machine the wall time also "
               "measures what else ran; '—' for runs made before they were recorded.", ""]

@@ -118,9 +118,11 @@ class MapConfig:
         dtype: ``float32`` or ``float64``.
         prediction_batch: points per batch when predicting; 0 picks it by device (see
             :meth:`prediction_rows`).
-        training_loss: ``direct`` (default): the ELBO computed by :mod:`bathyplan.map.elbo`,
-            GPyTorch's to rounding at about 0.8x of its time a step; ``gpytorch``: GPyTorch's
-            ``VariationalELBO`` itself. With ``natural_gradient`` it is always GPyTorch's.
+        training_loss: ``gpytorch`` (default): GPyTorch's ``VariationalELBO`` itself;
+            ``direct``: the ELBO computed by :mod:`bathyplan.map.elbo`, GPyTorch's to rounding
+            at about 0.8x of its time a step, whose campaign (campaign-v13) did worse on
+            sh2007-10ha for reasons not found (docs/design.md, "The training step without
+            GPyTorch's overhead"). With ``natural_gradient`` it is always GPyTorch's.
     """
 
     model: str = "svgp-ui"
@@ -145,7 +147,7 @@ class MapConfig:
     device: str = "cpu"
     dtype: str = "float32"
     prediction_batch: int = 0
-    training_loss: str = "direct"
+    training_loss: str = "gpytorch"
 
     def __post_init__(self) -> None:
         for name in ("num_inducing", "minibatch"):
