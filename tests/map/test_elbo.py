@@ -42,7 +42,7 @@ def _both_losses(online, num_data=1234):
 
 @pytest.mark.parametrize("learn_inducing", [True, False])
 def test_direct_loss_is_gpytorchs_elbo_value_and_gradients(learn_inducing):
-    online = _trained_map(learn_inducing=learn_inducing)
+    online = _trained_map(learn_inducing=learn_inducing, training_loss="direct")
     assert online._direct_loss
     direct, reference = _both_losses(online)
     torch.testing.assert_close(direct[0], reference[0], rtol=1e-12, atol=0)
