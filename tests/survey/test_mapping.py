@@ -26,7 +26,8 @@ from bathyplan.survey.outputs import write_map_products
 from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import load_scenario
 
-GAP_RELIEF = Path(__file__).resolve().parents[2] / "examples" / "gap_relief.py"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+GAP_RELIEF = EXAMPLES / "gap_relief.py"
 SMALL_MAP = MapConfig(num_inducing=64, minibatch=256, steps_per_second=1.0, learning_rate=0.03)
 
 
@@ -105,6 +106,21 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     spec.loader.exec_module(example)
     share, terciles = example.gap_relief(out, radius=15.0, near=2.0, far=30.0)
     assert 0.0 < share < 1.0 and len(terciles) == 3 and all(np.isfinite(terciles))
+    # The refit example repeats the survey's map from its beams, and scores another map on them.
+    spec = importlib.util.spec_from_file_location("refit_run", EXAMPLES / "refit_run.py")
+    refit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(refit)
+    capsys.readouterr()
+    assert refit.main([str(out), "--out", str(tmp_path / "same")]) == 0
+    assert "identical to the survey's" in capsys.readouterr().out
+    assert refit.main([str(out), "--out", str(tmp_path / "other"), "--map", "num_inducing=8",
+                       "--map", "training_loss=direct"]) == 0
+    other = read_metrics(tmp_path / "other" / "metrics.csv")
+    np.testing.assert_array_equal(other["distance_m"], metrics["distance_m"])
+    np.testing.assert_array_equal(other["coverage"], metrics["coverage"])
+    assert not np.array_equal(other["rmse_m"][1:], metrics["rmse_m"][1:])
+    assert refit.main([str(out), "--out", str(tmp_path / "bad"), "--map", "no_such=1"]) == 2
+    assert "expected KEY=VALUE" in capsys.readouterr().err
 
 
 def test_evaluate_reads_a_user_grid_as_the_survey_did(tmp_path, monkeypatch):

@@ -1,0 +1,125 @@
+"""Train a finished run's map again on the same beams, with other map settings, and score it.
+
+    python examples/refit_run.py RUNS/sh2007-10ha/nonmyopic/seed008 --out refit/ \
+        --map training_loss=gpytorch
+
+The path stays the run's: its beams (``beams.npz``) reach a new map in the batches the survey
+recorded (``chunks.csv``), each batch followed by its training steps, and the map is scored at the
+run's checkpoints as the survey scored it (``metrics.csv`` in ``--out``, with the run's coverage).
+This separates what a path left to map from what the map made of it: two runs whose final RMSE
+differ can be told apart by refitting one's path with the other's map settings.
+
+Without ``--map`` the refit repeats the survey's map (the ``fixed`` clock trains it the same
+number of steps on the same minibatches): the script then exits with status 1 if its
+``metrics.csv`` differs from the run's, since the comparison would mean nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from bathyplan.errors import BathyplanError, ConfigError
+from bathyplan.registry import make_map
+from bathyplan.survey.evaluate import load_run_scenario
+from bathyplan.survey.live import LiveSession
+from bathyplan.survey.loop import ChunkEvent
+from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
+from bathyplan.world.sonar import Beams
+
+
+def map_overrides(pairs: list[str], current: object) -> dict[str, object]:
+    """``[map]`` settings from ``KEY=VALUE`` strings, each VALUE read as TOML (a bare word as a
+    string), checked against the fields of ``current`` (a dataclass)."""
+    names = {f.name for f in dataclasses.fields(current)}  # type: ignore[arg-type]
+    overrides: dict[str, object] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or key not in names:
+            raise ConfigError(f"--map {pair!r}: expected KEY=VALUE with KEY one of "
+                              f"{', '.join(sorted(names))}")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        overrides[key] = value
+    return overrides
+
+
+def refit(run_dir: Path, overrides: dict[str, object]) -> tuple[np.ndarray, dict[str, int]]:
+    """The refitted map's metric table (the rows of ``metrics.csv``) and its map events."""
+    scenario, config = load_run_scenario(run_dir)
+    config = dataclasses.replace(config, map=dataclasses.replace(config.map, **overrides))
+    if config.survey.clock != "fixed":
+        raise ConfigError(f"{run_dir} ran on the {config.survey.clock} clock: its training "
+                          f"steps depended on the host, so a refit cannot repeat them")
+    online_map = make_map(scenario, config, seed=config.survey.seed)
+    session = LiveSession(scenario.area, planner=None, online_map=online_map)  # type: ignore[arg-type]
+    mapper = SurveyMapper(scenario, online_map, config.metrics)
+    original = read_metrics(run_dir / "metrics.csv")
+
+    beams = np.load(run_dir / "beams.npz")
+    omega = np.column_stack([beams["omega_xx"], beams["omega_xy"], beams["omega_yy"]])
+    with (run_dir / "chunks.csv").open() as fh:
+        chunks = [(int(r["pings_end"]), int(r["beams_end"]), float(r["duration_s"]))
+                  for r in csv.DictReader(fh)]
+    dt = 1.0 / config.sonar.ping_rate
+    ds = config.vehicle.speed * dt
+    first = 0
+    for pings, last, duration in chunks:
+        x, y = beams["x"][first:last], beams["y"][first:last]
+        session.add_beams(x, y, beams["z"][first:last], omega[first:last])
+        distance = pings * ds
+        k = int(np.argmin(np.abs(original["distance_m"] - distance)))
+        coverage = float(original["coverage"][k]) if abs(original["distance_m"][k] - distance) \
+            < 1e-2 else float("nan")
+        event = ChunkEvent(Beams(x=x, y=y, z=beams["z"][first:last], omega=omega[first:last],
+                                 true_xy=np.empty((0, 2)), pings=np.empty(0, np.int64)),
+                           pings * dt, distance, duration, coverage, pings, last)
+        first = last
+        mapper.before_training(event)
+        session.train_for(duration)
+        mapper(event)
+    mapper.finish(float(original["distance_m"][-1]), float(original["time_s"][-1]),
+                  float(original["coverage"][-1]))
+    return mapper.table(), dict(online_map.events)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--out", type=Path, required=True, help="folder for metrics.csv")
+    parser.add_argument("--map", action="append", default=[], metavar="KEY=VALUE",
+                        help="a [map] setting to change (repeatable), e.g. training_loss=gpytorch")
+    args = parser.parse_args(argv)
+    try:
+        _, config = load_run_scenario(args.run_dir)
+        overrides = map_overrides(args.map, config.map)
+        table, events = refit(args.run_dir, overrides)
+    except (BathyplanError, OSError, KeyError, TypeError) as exc:
+        print(f"error: cannot refit {args.run_dir}: {exc}", file=sys.stderr)
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_metrics(table, args.out / "metrics.csv")
+    refitted = read_metrics(args.out / "metrics.csv")
+    original = read_metrics(args.run_dir / "metrics.csv")
+    print(f"final RMSE {refitted['rmse_m'][-1]:.6f} m (the run: {original['rmse_m'][-1]:.6f} m), "
+          f"within 2 sigma {refitted['within_2sigma'][-1]:.4f}, map events {events}")
+    if not overrides:
+        same = all(np.array_equal(refitted[k], original[k], equal_nan=True) for k in original)
+        if not same:
+            print("the refit differs from the survey's map: a comparison would mean nothing",
+                  file=sys.stderr)
+            return 1
+        print("identical to the survey's metrics.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
