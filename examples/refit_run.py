@@ -64,7 +64,8 @@ def refit(run_dir: Path, overrides: dict[str, object]) -> tuple[np.ndarray, dict
     mapper = SurveyMapper(scenario, online_map, config.metrics)
     original = read_metrics(run_dir / "metrics.csv")
 
-    beams = np.load(run_dir / "beams.npz")
+    with np.load(run_dir / "beams.npz") as stored:
+        beams = dict(stored)  # an NpzFile would read a whole array again at every slice
     omega = np.column_stack([beams["omega_xx"], beams["omega_xy"], beams["omega_yy"]])
     with (run_dir / "chunks.csv").open() as fh:
         chunks = [(int(r["pings_end"]), int(r["beams_end"]), float(r["duration_s"]))

@@ -39,7 +39,8 @@ def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
         if (run_dir / "metrics.csv").exists() else None
     session = LiveSession(scenario.area, planner, online_map)
 
-    beams = np.load(run_dir / "beams.npz")
+    with np.load(run_dir / "beams.npz") as stored:
+        beams = dict(stored)  # an NpzFile would read a whole array again at every slice
     omega = np.column_stack([beams["omega_xx"], beams["omega_xy"], beams["omega_yy"]])
     with (run_dir / "chunks.csv").open() as fh:
         chunks = [(int(r["pings_end"]), int(r["beams_end"]), float(r["duration_s"]))
