@@ -74,11 +74,11 @@ def _spread(values: list[float]) -> str:
 
 
 def _table_two(planner, posterior, scenario, plans: int, label: str, beams
-               ) -> tuple[float, list]:
+               ) -> tuple[dict[str, float], list]:
     """Plan ``plans`` times from poses spread over the area (the same poses for every call),
     with the warm-up's ``beams`` (the planner's coverage belief, as in a survey; ``None``:
     without one); print each component's spread and return the median t_r and the chosen
-    viewpoints."""
+    viewpoints: (the median of each timing in the plan records, the viewpoints)."""
     rng = np.random.default_rng(1)
     x0, y0, x1, y1 = scenario.area.bounds
     parts: dict[str, list[float]] = {"optimise_q_s": [], "condition_q_s": [], "heading_s": [],
@@ -103,7 +103,8 @@ def _table_two(planner, posterior, scenario, plans: int, label: str, beams
     median = statistics.median(parts["total_s"])
     print(f"    paper (Jetson Orin): 3.5 + 10.7 + 0.8 = 15 s; median t_r here {median:.2f} s, "
           f"{15.0 / median:.1f}x faster; target <= 1 s: {'meets' if median <= 1 else 'MISSES'}")
-    return median, viewpoints
+    medians = {name: statistics.median(values) for name, values in parts.items()}
+    return medians, viewpoints
 
 
 class _GPyTorchSampled(PosteriorModel):
@@ -259,10 +260,14 @@ def main() -> None:
                                  dataclasses.replace(posterior, batch=batch), scenario,
                                  args.plans, label, beams)
     baseline = next(iter(runs))
-    for label, (median, viewpoints) in list(runs.items())[1:]:
+    base = runs[baseline][0]
+    for label, (medians, viewpoints) in list(runs.items())[1:]:
         same = "the same" if viewpoints == runs[baseline][1] else "other"
-        print(f"    {label}: median t_r {median:.2f} s, {median / runs[baseline][0]:.2f}x "
-              f"the {baseline}'s; {same} viewpoints")
+        # CPU time beside wall time: on a shared machine the wall time also measures the load.
+        print(f"    {label}: median t_r {medians['total_s']:.2f} s, "
+              f"{medians['total_s'] / base['total_s']:.2f}x the {baseline}'s (CPU time "
+              f"{medians['total_cpu_s'] / base['total_cpu_s']:.2f}x; optimise q candidates "
+              f"{medians['optimise_q_s'] / base['optimise_q_s']:.2f}x); {same} viewpoints")
     if args.acquisition_evals > 0:
         _acquisition_evaluations(posterior, scenario, args.acquisition_evals)
     if args.slow_steps <= 0:

@@ -1,12 +1,26 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
 from botorch.acquisition import qUpperConfidenceBound
+from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
+from botorch.utils.sampling import draw_sobol_normal_samples
 
+from bathyplan.map.posterior import PosteriorStack
 from bathyplan.map.svgp import MapConfig, OnlineMap
-from bathyplan.planners.acquisition import DenseGPyTorchPosterior, PosteriorModel, optimise_ucb
+from bathyplan.planners.acquisition import (
+    DenseGPyTorchPosterior,
+    DiscPenalty,
+    PosteriorModel,
+    UCBProblem,
+    optimise_qucb_together,
+    optimise_ucb,
+    stacked_qucb,
+)
+from bathyplan.planners.failsafe import OptimiserLog
 from bathyplan.world.area import SurveyArea
 
 
@@ -100,3 +114,84 @@ def test_the_closed_form_gradient_reaches_the_same_optimum_to_rounding(posterior
     assert runs[1][1] == pytest.approx(runs[0][1], rel=1e-6)
     # A plug-in posterior without the argument is differentiated by autograd instead.
     assert _evaluations(posterior, 3, closed_form_gradient=True)[0] > 0
+
+
+
+def _conditioned(posterior, x0):
+    """The posterior after a fantasised swath along x = x0 (as a tree node's map is made)."""
+    y = np.linspace(5.0, 75.0, 40)
+    x = np.full_like(y, x0)
+    return posterior.condition(x, y, posterior.predict_standardised(x, y)[0])
+
+
+@pytest.mark.parametrize("mean_term", ["none", "signed"])
+def test_stacked_qucb_gives_botorchs_penalised_qucb_on_each_map(posterior, mean_term):
+    """Rows of one batch, each on its own map, with its own samples and disc: the values and
+    gradients of BoTorch's acquisition on that map alone, to rounding."""
+    maps = [posterior, _conditioned(posterior, 30.0), _conditioned(posterior, 70.0)]
+    discs = [(20.0, 20.0, 15.0), (60.0, 40.0, 30.0), (80.0, 70.0, 10.0)]
+    seeds = [3, 4, 5]
+    generator = torch.Generator().manual_seed(1)
+    points = torch.rand(6, 3, 2, generator=generator, dtype=torch.float64) * 90.0 + 5.0
+    which = torch.tensor([0, 1, 2, 2, 1, 0])
+    samples = torch.stack([draw_sobol_normal_samples(3, 64, dtype=torch.float64, seed=s)
+                           for s in seeds])
+    x = points.clone().requires_grad_(True)
+    value = stacked_qucb(PosteriorStack(maps), x, which, samples, 100.0, mean_term,
+                         torch.tensor(discs, dtype=torch.float64))
+    (gradient,) = torch.autograd.grad(value.sum(), x)
+    for row, k in enumerate(which.tolist()):
+        reference = PenalizedAcquisitionFunction(
+            qUpperConfidenceBound(PosteriorModel(maps[k], mean_term=mean_term), beta=100.0,
+                                  sampler=SobolQMCNormalSampler(torch.Size([64]), seed=seeds[k])),
+            DiscPenalty(discs[k][:2], discs[k][2]), 2.0 * (1.0 + 10.0))
+        xr = points[row:row + 1].clone().requires_grad_(True)
+        expected = reference(xr)
+        (expected_gradient,) = torch.autograd.grad(expected.sum(), xr)
+        assert float(value[row].detach()) == pytest.approx(float(expected), rel=1e-9, abs=1e-9)
+        torch.testing.assert_close(gradient[row], expected_gradient[0], rtol=1e-7, atol=1e-9)
+    # The maps differ where the fantasised swaths are: the stack did not use one for all.
+    assert not torch.equal(value[0], stacked_qucb(
+        PosteriorStack(maps), points[:1], torch.tensor([1]), samples, 100.0, mean_term,
+        torch.tensor(discs, dtype=torch.float64))[0])
+
+
+def test_a_stack_refuses_posteriors_of_different_maps(posterior):
+    other = dataclasses.replace(posterior, lengthscale=2.0 * posterior.lengthscale)
+    with pytest.raises(ValueError, match="not one map's"):
+        PosteriorStack([posterior, other])
+
+
+def test_optimising_together_finds_each_maps_optimum_in_its_box(posterior):
+    """Three problems in one batched L-BFGS-B: each answer lies in its own box, outside its
+    disc, and is as good on its map as BoTorch's optimisation of that problem alone."""
+    maps = [posterior, _conditioned(posterior, 60.0), _conditioned(posterior, 80.0)]
+    boxes = [np.array([[0.0, 0.0], [60.0, 60.0]]), np.array([[40.0, 20.0], [100.0, 80.0]]),
+             np.array([[50.0, 0.0], [100.0, 50.0]])]
+    discs = [(30.0, 30.0, 10.0), (70.0, 50.0, 10.0), (75.0, 25.0, 10.0)]
+    problems = [UCBProblem(m, b, d, seed)
+                for m, b, d, seed in zip(maps, boxes, discs, (7, 8, 9), strict=True)]
+    log = OptimiserLog()
+    together = optimise_qucb_together(problems, 100.0, 3, num_restarts=2, raw_samples=32,
+                                      maxiter=30, mc_samples=64, log=log)
+    assert log.acquisitions == 3 and log.evaluations > 0
+    for problem, answer in zip(problems, together, strict=True):
+        alone, _ = optimise_ucb(problem.posterior, problem.bounds, 100.0, 3, problem.seed, 2, 32,
+                                30, 64, exclude=problem.exclude)
+        low, high = problem.bounds
+        assert len(answer) >= 1 and ((answer >= low - 1e-9) & (answer <= high + 1e-9)).all()
+        cx, cy, radius = problem.exclude
+        assert (np.hypot(answer[:, 0] - cx, answer[:, 1] - cy) >= radius).all()
+        value = _acquisition_value(problem, answer)
+        assert value >= _acquisition_value(problem, alone) - 0.05 * abs(value)
+
+
+def _acquisition_value(problem, points):
+    """The problem's penalised qUCB at (k, 2) points (k <= 3), padded to 3 by repeating one."""
+    padded = np.vstack([points, np.repeat(points[-1:], 3 - len(points), axis=0)])
+    acquisition = PenalizedAcquisitionFunction(
+        qUpperConfidenceBound(PosteriorModel(problem.posterior), beta=100.0,
+                              sampler=SobolQMCNormalSampler(torch.Size([64]), seed=problem.seed)),
+        DiscPenalty(problem.exclude[:2], problem.exclude[2]), 22.0)
+    with torch.no_grad():
+        return float(acquisition(torch.as_tensor(padded[None], dtype=torch.float64)))

@@ -176,9 +176,11 @@ def test_a_layer_that_raises_a_programming_error_stops_the_survey(tmp_path, monk
         _run(tmp_path, f"broken-{layer}")
 
 
-@pytest.mark.parametrize("planner", ["nonmyopic", "myopic"])
-def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner):
-    runs = [_run(tmp_path, f"{planner}{k}", planner)[1] for k in range(2)]
+@pytest.mark.parametrize(("planner", "batch_siblings"),
+                         [("nonmyopic", False), ("myopic", False), ("nonmyopic", True)])
+def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner, batch_siblings):
+    config = _config().replace("bo", batch_siblings=batch_siblings)
+    runs = [_run(tmp_path, f"{planner}{k}", planner, config)[1] for k in range(2)]
 
     def decisions(out):
         return [{k: v for k, v in p.items() if k != "timing"} for p in _plans(out)]
@@ -186,6 +188,10 @@ def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner):
     assert decisions(runs[0]) == decisions(runs[1])
     assert (runs[0] / "metrics.csv").read_bytes() == (runs[1] / "metrics.csv").read_bytes()
     assert len(decisions(runs[0])) >= 3
+    if batch_siblings:
+        later = decisions(runs[0])[1:]
+        assert {p["outcome"] for p in later} == {"full tree"}
+        assert all(p["layers"]["tree"] == "ok" for p in later)
 
 
 def _half_surveyed_posterior():
@@ -222,6 +228,40 @@ def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective, unswept
     plan = planner.plan(context)
     assert plan.record["viewpoint"][0] > mid
     assert plan.record["layers"].get("tree", "ok") == "ok"
+
+
+@pytest.mark.parametrize("objective", ["ucb", "variance"])
+def test_siblings_optimised_together_make_the_same_kind_of_tree(objective):
+    """``batch_siblings``: the root's children are expanded in one batch; the tree is complete,
+    about as large as one expanded child by child, and heads for the unsurveyed half."""
+    scenario, posterior, beams = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    mid = 0.5 * (x0 + x1)
+    start = bo.Pose(mid - 40.0, y0 + 100.0, math.pi / 2)
+    records = {}
+    for together in (False, True):
+        config = dataclasses.replace(FAST_BO, objective=objective, batch_siblings=together)
+        planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0,
+                                      config, seed=0)
+        context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,
+                                  remaining_budget=math.inf, map=posterior, beams=beams)
+        records[together] = planner.plan(context).record
+    alone, batched = records[False], records[True]
+    assert batched["outcome"] == "full tree" and batched["layers"]["tree"] == "ok"
+    assert batched["viewpoint"][0] > mid
+    # As many children as alone, but for a candidate either leaves in the excluded disc.
+    assert abs(batched["tree_nodes"] - alone["tree_nodes"]) <= 2
+    # A batch whose L-BFGS-B fails for a child (not its iteration limit) optimises that child
+    # again alone, counted as a retry and one more optimisation.
+    acquisitions, retried = batched["optimiser"]["acquisitions"], batched["optimiser"]["retried"]
+    assert alone["optimiser"]["acquisitions"] <= acquisitions
+    assert acquisitions <= alone["optimiser"]["acquisitions"] + retried
+
+
+@pytest.mark.parametrize("change", [{"q": 1}, {"frontier_in_batch": "always"}])
+def test_siblings_together_need_a_qucb_batch_without_pending_points(change):
+    with pytest.raises(ConfigError, match="batch_siblings"):
+        BOConfig(batch_siblings=True, **change)
 
 
 def test_candidates_inside_the_excluded_disc_are_never_proposed():

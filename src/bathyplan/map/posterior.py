@@ -361,3 +361,54 @@ class SparsePosterior:
         chol_s = robust_cholesky(torch.cholesky_inverse(p_chol))
         return replace(self, mean_v=mean_v.to(self.dtype), chol_s=chol_s.to(self.dtype),
                        _alpha=None, _a=None, _cast={})
+
+
+class PosteriorStack:
+    """Several posteriors of one map (the map and its conditionings: the same inducing points,
+    kernel and frame), evaluated together, each row of a batch on its own posterior.
+
+    The tree's depth-1 expansions optimise on maps conditioned on different fantasised swaths;
+    evaluating their restarts in one batch costs one pass of the kernel arithmetic instead of
+    one per map (docs/design.md, "Where a plan's time could still go").
+
+    Raises:
+        ValueError: the posteriors do not share inducing points, kernel and frame.
+    """
+
+    def __init__(self, posteriors: list[SparsePosterior]) -> None:
+        if not posteriors:
+            raise ValueError("PosteriorStack needs at least one posterior")
+        first = posteriors[0]
+        shared = ("lengthscale", "outputscale", "constant", "scale")
+        for other in posteriors[1:]:
+            if not (torch.equal(other.inducing, first.inducing)
+                    and all(getattr(other, k) == getattr(first, k) for k in shared)
+                    and np.array_equal(other.origin, first.origin)):
+                raise ValueError("PosteriorStack: the posteriors are not one map's (inducing "
+                                 "points, kernel or frame differ)")
+        self.first = first
+        self.size = len(posteriors)
+        terms = [p._joint_terms(torch.float64) for p in posteriors]
+        self._origin, self._inducing = terms[0][0], terms[0][1]
+        self._alpha = torch.stack([t[2] for t in terms])  # (N, m)
+        self._a = torch.stack([t[3] for t in terms])  # (N, m, m)
+
+    def joint_relative(self, points: torch.Tensor, which: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint posterior of each row on its own posterior, relative units.
+
+        Args:
+            points: (b, q, 2) local points, m, float64.
+            which: (b,) index of each row's posterior.
+
+        Returns:
+            mean (b, q) and covariance (b, q, q), as :meth:`SparsePosterior.joint_relative`
+            gives them row by row.
+        """
+        p = self.first
+        x = (points - self._origin) / p.scale
+        k_xu = matern52(x, self._inducing, p.lengthscale, p.outputscale)
+        k_xx = matern52(x, x, p.lengthscale, p.outputscale)
+        mean = (k_xu @ self._alpha[which].unsqueeze(-1)).squeeze(-1)
+        cov = k_xx + k_xu @ self._a[which] @ k_xu.mT
+        return mean / p.prior_std, cov / p.outputscale

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import functools
 import inspect
+import math
 import warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,13 +25,17 @@ from botorch.acquisition import AcquisitionFunction, UpperConfidenceBound, qUppe
 from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.models.model import Model
 from botorch.optim import optimize_acqf
+from botorch.optim.batched_lbfgs_b import fmin_l_bfgs_b_batched
+from botorch.optim.initializers import gen_batch_initial_conditions
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
+from botorch.utils.sampling import draw_sobol_normal_samples
 from gpytorch.distributions import MultivariateNormal
 from linear_operator.utils.cholesky import psd_safe_cholesky
 from linear_operator.utils.warnings import NumericalWarning
 
 from bathyplan.map.base import MapPosterior
+from bathyplan.map.posterior import PosteriorStack, SparsePosterior
 from bathyplan.planners.failsafe import OptimiserLog, PlanningFailure
 from bathyplan.planners.value import ucb_mean_term
 
@@ -171,25 +177,12 @@ def optimise_ucb(
     Raises:
         PlanningFailure: the optimisation did not produce finite candidates.
     """
-    model = PosteriorModel(posterior, mean_term=mean_term,
-                           closed_form_gradient=closed_form_gradient)
-    acquisition: AcquisitionFunction
-    has_pending = pending is not None and len(pending) > 0
+    acquisition = _ucb_acquisition(posterior, beta, q, seed, mc_samples, exclude, mean_term,
+                                   pending, closed_form_gradient)
     options: dict[str, Any] = {"maxiter": maxiter, "seed": seed}
-    if q == 1 and not has_pending:
-        acquisition = UpperConfidenceBound(model, beta=beta)
-    else:
-        if mc_ftol > 0:
-            # L-BFGS-B takes either factr (its default, 1e7 machine epsilons) or ftol.
-            options.update(ftol=mc_ftol, factr=None)
-        sampler = SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed)
-        acquisition = qUpperConfidenceBound(
-            model, beta=beta, sampler=sampler,
-            X_pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
-    if exclude is not None:
-        # Worth more than any UCB gain: at the disc's centre a point loses 2 (1 + sqrt(beta)).
-        acquisition = PenalizedAcquisitionFunction(
-            acquisition, DiscPenalty(exclude[:2], exclude[2]), 2.0 * (1.0 + beta**0.5))
+    if mc_ftol > 0 and not isinstance(_unpenalised(acquisition), UpperConfidenceBound):
+        # L-BFGS-B takes either factr (its default, 1e7 machine epsilons) or ftol.
+        options.update(ftol=mc_ftol, factr=None)
     box = torch.as_tensor(bounds, dtype=torch.float64)
     with (log or OptimiserLog()).acquisition(acquisition):
         candidates, value = optimize_acqf(
@@ -202,3 +195,171 @@ def optimise_ucb(
         result = result[np.hypot(result[:, 0] - exclude[0], result[:, 1] - exclude[1])
                         >= exclude[2]]
     return result, float(value)
+
+
+def _penalty_weight(beta: float) -> float:
+    """Worth more than any UCB gain: at the disc's centre a point loses 2 (1 + sqrt(beta))."""
+    return 2.0 * (1.0 + beta**0.5)
+
+
+def _ucb_acquisition(posterior: MapPosterior, beta: float, q: int, seed: int, mc_samples: int,
+                     exclude: tuple[float, float, float] | None, mean_term: str,
+                     pending: np.ndarray | None = None, closed_form_gradient: bool = False
+                     ) -> AcquisitionFunction:
+    """:func:`optimise_ucb`'s acquisition: analytic UCB for one point alone, else qUCB with
+    ``mc_samples`` Sobol samples seeded by ``seed``; penalised inside the excluded disc."""
+    model = PosteriorModel(posterior, mean_term=mean_term,
+                           closed_form_gradient=closed_form_gradient)
+    acquisition: AcquisitionFunction
+    has_pending = pending is not None and len(pending) > 0
+    if q == 1 and not has_pending:
+        acquisition = UpperConfidenceBound(model, beta=beta)
+    else:
+        sampler = SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed)
+        acquisition = qUpperConfidenceBound(
+            model, beta=beta, sampler=sampler,
+            X_pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
+    if exclude is not None:
+        acquisition = PenalizedAcquisitionFunction(
+            acquisition, DiscPenalty(exclude[:2], exclude[2]), _penalty_weight(beta))
+    return acquisition
+
+
+def _unpenalised(acquisition: AcquisitionFunction) -> AcquisitionFunction:
+    return acquisition.raw_acqf if isinstance(acquisition, PenalizedAcquisitionFunction) \
+        else acquisition
+
+
+@dataclass(frozen=True)
+class UCBProblem:
+    """One qUCB optimisation among several optimised together (:func:`optimise_qucb_together`).
+
+    Attributes:
+        posterior: its map (one of the same map's conditionings as the others').
+        bounds: [[x_min, y_min], [x_max, y_max]], local metres.
+        exclude: (x, y, radius) of the disc its candidates must avoid.
+        seed: seeds its raw-sample initialisation and its QMC samples, as in :func:`optimise_ucb`.
+    """
+
+    posterior: SparsePosterior
+    bounds: np.ndarray
+    exclude: tuple[float, float, float]
+    seed: int
+
+
+def stacked_qucb(stack: PosteriorStack, points: torch.Tensor, which: torch.Tensor,
+                 base_samples: torch.Tensor, beta: float, mean_term: str,
+                 discs: torch.Tensor) -> torch.Tensor:
+    """The penalised qUCB of :func:`optimise_ucb` (BoTorch's ``qUpperConfidenceBound`` inside
+    ``PenalizedAcquisitionFunction``), each row on its own map, computed on plain tensors.
+
+    Args:
+        stack: the maps.
+        points: (b, q, 2) local points, m, float64.
+        which: (b,) each row's map in ``stack``.
+        base_samples: (N, n, q) standard normal samples of each map's sampler.
+        discs: (N, 3) each map's excluded disc (x, y, radius).
+
+    Returns:
+        (b,) acquisition values; equal to BoTorch's to rounding (tests/planners/test_acquisition).
+    """
+    mean, covariance = stack.joint_relative(points, which)
+    q = covariance.shape[-1]
+    covariance = covariance + 1e-6 * torch.eye(q, dtype=covariance.dtype)
+    root = psd_safe_cholesky(covariance)  # (b, q, q)
+    draws = ucb_mean_term(mean, mean_term).unsqueeze(-2) \
+        + base_samples[which] @ root.mT  # (b, n, q)
+    average = draws.mean(dim=-2, keepdim=True)
+    ucb = (average + math.sqrt(beta * math.pi / 2) * (draws - average).abs()).amax(-1).mean(-1)
+    disc = discs[which]
+    distance = torch.linalg.vector_norm(points - disc[:, None, :2], dim=-1)
+    penalty = torch.clamp(1.0 - distance / disc[:, None, 2], min=0.0).sum(-1)
+    return ucb - _penalty_weight(beta) * penalty
+
+
+def optimise_qucb_together(
+    problems: list[UCBProblem], beta: float, q: int, num_restarts: int = 4,
+    raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128, mean_term: str = "none",
+    log: OptimiserLog | None = None, mc_ftol: float = 0.0,
+) -> list[np.ndarray]:
+    """:func:`optimise_ucb` (q > 1, no pending points) for several maps of one map at once.
+
+    Each problem's restarts start where :func:`optimise_ucb`'s would (BoTorch's initial
+    conditions on its own acquisition); then all restarts run one batched L-BFGS-B (BoTorch's
+    ``fmin_l_bfgs_b_batched``, each restart its own problem), every evaluation computing all of
+    them in one pass (:func:`stacked_qucb`). Each restart runs in its box's unit square (the
+    only way one set of bounds fits every box), so its iterations differ from
+    :func:`optimise_ucb`'s in metres. A problem with a restart that fails (not the iteration
+    limit) is optimised again alone by :func:`optimise_ucb`, with BoTorch's own retry, and
+    counted as retried.
+
+    Returns:
+        per problem, (k, 2) candidates, k <= q (points inside its excluded disc dropped).
+
+    Raises:
+        PlanningFailure: an optimisation did not produce finite candidates.
+    """
+    log = log or OptimiserLog()
+    if not problems:
+        return []
+    stack = PosteriorStack([p.posterior for p in problems])
+    starts, samples = [], []
+    for problem in problems:
+        acquisition = _ucb_acquisition(problem.posterior, beta, q, problem.seed, mc_samples,
+                                       problem.exclude, mean_term)
+        box = torch.as_tensor(problem.bounds, dtype=torch.float64)
+        with log.acquisition(acquisition):
+            starts.append(gen_batch_initial_conditions(
+                acquisition, box, q=q, num_restarts=num_restarts, raw_samples=raw_samples,
+                options={"seed": problem.seed}))
+        samples.append(draw_sobol_normal_samples(q, mc_samples, dtype=torch.float64,
+                                                 seed=problem.seed))
+    low = torch.as_tensor(np.stack([p.bounds[0] for p in problems]), dtype=torch.float64)
+    width = torch.as_tensor(np.stack([p.bounds[1] - p.bounds[0] for p in problems]),
+                            dtype=torch.float64)
+    discs = torch.as_tensor([p.exclude for p in problems], dtype=torch.float64)
+    base_samples = torch.stack(samples)
+    owner = torch.arange(len(problems)).repeat_interleave(num_restarts)
+    unit = torch.cat([(s - low[i]) / width[i] for i, s in enumerate(starts)])
+
+    def negated(x: np.ndarray, batch_indices: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        u = torch.from_numpy(x).view(-1, q, 2).requires_grad_(True)
+        rows = owner[batch_indices]
+        points = low[rows, None, :] + u * width[rows, None, :]
+        value = stacked_qucb(stack, points, rows, base_samples, beta, mean_term, discs)
+        (gradient,) = torch.autograd.grad(value.sum(), u)
+        log.evaluations += 1
+        return -value.detach().numpy(), -gradient.reshape(len(x), -1).numpy()
+
+    tolerance: dict[str, Any] = {"ftol": mc_ftol, "factr": None} if mc_ftol > 0 else {}
+    xs, fs, results = fmin_l_bfgs_b_batched(
+        negated, unit.reshape(len(unit), -1).numpy(), bounds=[(0.0, 1.0)] * (2 * q),
+        maxiter=maxiter, pass_batch_indices=True, **tolerance)
+    failed = {int(owner[r]) for r, result in enumerate(results) if _failed(result)}
+    values = -np.asarray(fs).reshape(len(problems), num_restarts)
+    units = np.clip(xs, 0.0, 1.0).reshape(len(problems), num_restarts, q, 2)
+    answers = []
+    for i, problem in enumerate(problems):
+        if i in failed:
+            log.retried += 1
+            candidates, _ = optimise_ucb(problem.posterior, problem.bounds, beta, q,
+                                         problem.seed, num_restarts, raw_samples, maxiter,
+                                         mc_samples, exclude=problem.exclude,
+                                         mean_term=mean_term, log=log, mc_ftol=mc_ftol)
+            answers.append(candidates)
+            continue
+        best = int(np.argmax(values[i]))
+        result = problem.bounds[0] + units[i, best] * (problem.bounds[1] - problem.bounds[0])
+        if not np.isfinite(values[i, best]) or not np.isfinite(result).all():
+            raise PlanningFailure("acquisition optimisation returned non-finite candidates")
+        cx, cy, radius = problem.exclude
+        answers.append(result[np.hypot(result[:, 0] - cx, result[:, 1] - cy) >= radius])
+    return answers
+
+
+def _failed(result: dict[str, Any]) -> bool:
+    """An L-BFGS-B result BoTorch would warn of, and retry (not the iteration limit)."""
+    if result.get("success", False):
+        return False
+    message = str(result.get("message", ""))
+    return not ("ITERATIONS REACHED LIMIT" in message or "EVALUATIONS EXCEEDS LIMIT" in message)

@@ -46,8 +46,8 @@ import torch
 from scipy.ndimage import uniform_filter
 
 from bathyplan.map.base import MapPosterior, standardised_mean
-from bathyplan.map.posterior import PointSet
-from bathyplan.planners.acquisition import optimise_ucb
+from bathyplan.map.posterior import PointSet, SparsePosterior
+from bathyplan.planners.acquisition import UCBProblem, optimise_qucb_together, optimise_ucb
 from bathyplan.planners.base import Plan, PlanningContext
 from bathyplan.planners.failsafe import (
     NUMERICAL_FAILURES,
@@ -288,7 +288,8 @@ class _BOPlanner:
             if time.perf_counter() < deadline:
                 try:
                     tree = TreeSearch(self._expand, self._condition, c.max_depth,
-                                      c.exploration, c.gamma)
+                                      c.exploration, c.gamma,
+                                      self._expand_siblings if c.batch_siblings else None)
                     result = tree.search(start, belief, deadline)
                     timing["optimise_q_s"] = result.optimise_s
                     timing["condition_q_s"] = result.condition_s
@@ -380,23 +381,49 @@ class _BOPlanner:
         return k, poses[k].yaw, [[round(float(a), 3), round(float(b), 3)] for a, b in candidates]
 
     def _expand(self, node: Node) -> Expansion:
-        belief: Belief = node.belief
         c = self.config
-        root = node.depth == 0
-        frontier = self._frontier(belief, node.pose) if c.root_whole_area else np.zeros((0, 2))
-        # In the batch, the frontier points take up to q - 1 of the q children, and qUCB places
-        # the rest beside them; otherwise they are added after the q qUCB points.
-        in_batch = c.frontier_in_batch == "always" or (
-            c.frontier_in_batch == "below_root" and not root)
-        pending = frontier[:c.q - 1] if in_batch else frontier[:0]
-        added = frontier[:0] if in_batch else frontier
-        candidates, _ = optimise_ucb(belief.posterior, self.horizon_bounds(node.pose, root),
+        pending, added = self._frontier_places(node)
+        candidates, _ = optimise_ucb(node.belief.posterior,
+                                     self.horizon_bounds(node.pose, node.depth == 0),
                                      c.beta, c.q - len(pending), self._seed(), c.num_restarts,
                                      c.raw_samples, c.maxiter, c.mc_samples,
                                      exclude=self._exclusion(node.pose), mean_term=c.mean_term,
                                      log=self._log, pending=pending, mc_ftol=c.mc_ftol,
                                      closed_form_gradient=c.closed_form_gradient)
-        candidates = np.vstack([pending, candidates, added])
+        return self._expansion(node, np.vstack([pending, candidates, added]))
+
+    def _expand_siblings(self, nodes: list[Node]) -> list[Expansion]:
+        """:meth:`_expand` for several nodes, their qUCB optimised in one batch
+        (``[bo] batch_siblings``; its settings exclude pending frontier points). A plug-in
+        map's posteriors, which cannot be stacked, are expanded one by one."""
+        c = self.config
+        if not all(isinstance(node.belief.posterior, SparsePosterior) for node in nodes):
+            return [self._expand(node) for node in nodes]
+        places = [self._frontier_places(node) for node in nodes]
+        problems = [UCBProblem(node.belief.posterior, self.horizon_bounds(node.pose),
+                               self._exclusion(node.pose), self._seed()) for node in nodes]
+        optimised = optimise_qucb_together(problems, c.beta, c.q, c.num_restarts,
+                                           c.raw_samples, c.maxiter, c.mc_samples, c.mean_term,
+                                           self._log, c.mc_ftol)
+        return [self._expansion(node, np.vstack([candidates, added]))
+                for node, candidates, (_, added) in zip(nodes, optimised, places, strict=True)]
+
+    def _frontier_places(self, node: Node) -> tuple[np.ndarray, np.ndarray]:
+        """The frontier points that take places in the node's batch of q (pending, up to
+        q - 1), and those added after its qUCB points: (k, 2) each."""
+        c = self.config
+        frontier = self._frontier(node.belief, node.pose) if c.root_whole_area \
+            else np.zeros((0, 2))
+        # In the batch, the frontier points take up to q - 1 of the q children, and qUCB places
+        # the rest beside them; otherwise they are added after the q qUCB points.
+        in_batch = c.frontier_in_batch == "always" or (
+            c.frontier_in_batch == "below_root" and node.depth > 0)
+        return (frontier[:c.q - 1], frontier[:0]) if in_batch else (frontier[:0], frontier)
+
+    def _expansion(self, node: Node, candidates: np.ndarray) -> Expansion:
+        """The node's children at ``candidates`` (k, 2): edges, rewards and rollouts."""
+        belief: Belief = node.belief
+        c = self.config
         if len(candidates) == 0:
             return Expansion([], np.zeros(0), np.zeros(0))
         poses, values = self._best_edges(belief, node.pose, candidates)

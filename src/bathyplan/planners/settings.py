@@ -82,6 +82,12 @@ class BOConfig:
             closed form rather than by autograd through the kernel: the same values,
             gradients equal to rounding, faster (off by default: it changes decisions at the
             rounding level, docs/design.md, "Planner time").
+        batch_siblings: the tree expands a node's children together, their qUCB restarts
+            optimised in one batched L-BFGS-B on all their maps at once (in each box's unit
+            square), instead of one ``optimize_acqf`` per child: faster, other rounding and
+            other iterations, so other decisions (off by default until a campaign has flown
+            it; docs/design.md, "Where a plan's time could still go"). Needs q >= 2 and
+            ``frontier_in_batch = "never"``.
     """
 
     objective: str = "ucb"
@@ -119,6 +125,7 @@ class BOConfig:
     mc_samples: int = 64
     mc_ftol: float = 0.0
     closed_form_gradient: bool = False
+    batch_siblings: bool = False
 
     def __post_init__(self) -> None:
         for name in ("q", "max_depth", "heading_initial", "value_across", "fantasy_across",
@@ -146,6 +153,9 @@ class BOConfig:
                               f"{self.unswept_sigma!r}")
         if not 0.0 <= self.mc_ftol < 1.0:
             raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
+        if self.batch_siblings and (self.q < 2 or self.frontier_in_batch != "never"):
+            raise ConfigError("BOConfig.batch_siblings needs q >= 2 and frontier_in_batch = "
+                              f"'never' (got q = {self.q}, {self.frontier_in_batch!r})")
         if self.objective not in ("ucb", "variance"):
             raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "
                               f"{self.objective!r}")

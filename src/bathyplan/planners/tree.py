@@ -12,7 +12,9 @@ itself never looks inside a belief; the planner's callbacks do.
 Selection is flat UCT on rewards normalised over the tree (exploration constant c), the backup
 is the maximum (a node's value is the best ``reward + gamma x value`` among its children, or its
 rollout while it has none), and the search is anytime: it stops at a deadline or when every node
-above the maximum depth is expanded, and the best root child is its answer.
+above the maximum depth is expanded, and the best root child is its answer. Optionally
+(``expand_siblings``) the children of a node are expanded together, for a planner that optimises
+them in one batch.
 """
 
 from __future__ import annotations
@@ -88,6 +90,10 @@ class TreeSearch:
         max_depth: deepest level of nodes (the root is depth 0).
         exploration: UCT constant on normalised values.
         gamma: discount of the backup.
+        expand_siblings: ``expand_siblings(nodes) -> [Expansion]``: when given, a selected node
+            that has a parent is expanded together with its unexpanded siblings, in one call
+            (the planner then optimises their candidates in one batch). Their beliefs are made
+            first; a deadline that passes before all are made expands none of them.
     """
 
     def __init__(
@@ -97,12 +103,14 @@ class TreeSearch:
         max_depth: int = 2,
         exploration: float = 12.0,
         gamma: float = 0.9,
+        expand_siblings: Callable[[list[Node]], list[Expansion]] | None = None,
     ) -> None:
         self.expand_fn = expand
         self.condition_fn = condition
         self.max_depth = max_depth
         self.exploration = exploration
         self.gamma = gamma
+        self.expand_siblings = expand_siblings
 
     def search(self, root_pose: Pose, root_belief: Any, deadline: float) -> TreeResult:
         """Search until ``deadline`` (a ``time.perf_counter()`` value) or completion."""
@@ -115,26 +123,37 @@ class TreeSearch:
             if leaf is None:
                 complete = True
                 break
-            if leaf.belief is None:
-                t0 = time.perf_counter()
-                leaf.belief = self.condition_fn(leaf.parent, leaf)  # type: ignore[arg-type]
-                condition_s += time.perf_counter() - t0
-                if time.perf_counter() >= deadline:
-                    break
+            siblings = self.expand_siblings if leaf.parent is not None else None
+            group = [c for c in leaf.parent.children if not c.expanded] \
+                if siblings is not None and leaf.parent is not None else [leaf]
+            for node in group:
+                if node.belief is None:
+                    t0 = time.perf_counter()
+                    node.belief = self.condition_fn(node.parent, node)  # type: ignore[arg-type]
+                    condition_s += time.perf_counter() - t0
+                    if time.perf_counter() >= deadline:
+                        break
+            if time.perf_counter() >= deadline:
+                break
             t0 = time.perf_counter()
-            proposal = self.expand_fn(leaf)
+            proposals = siblings(group) if siblings is not None else [self.expand_fn(leaf)]
             optimise_s += time.perf_counter() - t0
-            leaf.expanded = True
-            expansions += 1
-            for pose, reward, rollout in zip(proposal.poses, proposal.rewards, proposal.rollouts,
-                                             strict=True):
-                leaf.children.append(Node(pose, leaf.depth + 1, leaf, float(reward),
-                                          float(rollout), float(rollout)))
-                nodes += 1
-            self._backup(leaf)
+            for node, proposal in zip(group, proposals, strict=True):
+                nodes += self._attach(node, proposal)
+                expansions += 1
         best = max(root.children, key=lambda c: c.backed_up(self.gamma)) if root.children else None
         return TreeResult(best, complete, nodes, expansions, optimise_s, condition_s,
                           list(root.children))
+
+    def _attach(self, node: Node, proposal: Expansion) -> int:
+        """Give ``node`` the proposed children and back their values up; returns how many."""
+        node.expanded = True
+        for pose, reward, rollout in zip(proposal.poses, proposal.rewards, proposal.rollouts,
+                                         strict=True):
+            node.children.append(Node(pose, node.depth + 1, node, float(reward),
+                                      float(rollout), float(rollout)))
+        self._backup(node)
+        return len(proposal.poses)
 
     def _expandable(self, node: Node) -> bool:
         if node.depth >= self.max_depth:
