@@ -9,7 +9,10 @@ run's checkpoints as the survey scored it (``metrics.csv`` in ``--out``, with th
 This separates what a path left to map from what the map made of it: two runs whose final RMSE
 differ can be told apart by refitting one's path with the other's map settings.
 
-Without ``--map`` the refit repeats the survey's map (the ``fixed`` clock trains it the same
+``--map-seed`` trains the same map from another seed (its initial inducing points and its
+minibatches): how much a map of the same beams varies by chance alone.
+
+Without ``--map`` or ``--map-seed`` the refit repeats the survey's map (the ``fixed`` clock trains it the same
 number of steps on the same minibatches): the script then exits with status 1 if its
 ``metrics.csv`` differs from the run's, since the comparison would mean nothing.
 """
@@ -52,14 +55,21 @@ def map_overrides(pairs: list[str], current: object) -> dict[str, object]:
     return overrides
 
 
-def refit(run_dir: Path, overrides: dict[str, object]) -> tuple[np.ndarray, dict[str, int]]:
-    """The refitted map's metric table (the rows of ``metrics.csv``) and its map events."""
+def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = None
+          ) -> tuple[np.ndarray, dict[str, int]]:
+    """The refitted map's metric table (the rows of ``metrics.csv``) and its map events.
+
+    Args:
+        map_seed: seeds the map's initialisation and minibatches (default: the run's seed, as
+            the survey seeded it).
+    """
     scenario, config = load_run_scenario(run_dir)
     config = dataclasses.replace(config, map=dataclasses.replace(config.map, **overrides))
     if config.survey.clock != "fixed":
         raise ConfigError(f"{run_dir} ran on the {config.survey.clock} clock: its training "
                           f"steps depended on the host, so a refit cannot repeat them")
-    online_map = make_map(scenario, config, seed=config.survey.seed)
+    online_map = make_map(scenario, config,
+                          seed=config.survey.seed if map_seed is None else map_seed)
     session = LiveSession(scenario.area, planner=None, online_map=online_map)  # type: ignore[arg-type]
     mapper = SurveyMapper(scenario, online_map, config.metrics)
     original = read_metrics(run_dir / "metrics.csv")
@@ -98,11 +108,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="folder for metrics.csv")
     parser.add_argument("--map", action="append", default=[], metavar="KEY=VALUE",
                         help="a [map] setting to change (repeatable), e.g. training_loss=gpytorch")
+    parser.add_argument("--map-seed", type=int, default=None,
+                        help="seed the map's initialisation and minibatches with this instead of "
+                             "the run's seed: how much the same beams' map varies by chance")
     args = parser.parse_args(argv)
     try:
         _, config = load_run_scenario(args.run_dir)
         overrides = map_overrides(args.map, config.map)
-        table, events = refit(args.run_dir, overrides)
+        table, events = refit(args.run_dir, overrides, args.map_seed)
     except (BathyplanError, OSError, KeyError, TypeError) as exc:
         print(f"error: cannot refit {args.run_dir}: {exc}", file=sys.stderr)
         return 2
@@ -112,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     original = read_metrics(args.run_dir / "metrics.csv")
     print(f"final RMSE {refitted['rmse_m'][-1]:.6f} m (the run: {original['rmse_m'][-1]:.6f} m), "
           f"within 2 sigma {refitted['within_2sigma'][-1]:.4f}, map events {events}")
-    if not overrides:
+    if not overrides and args.map_seed is None:
         same = all(np.array_equal(refitted[k], original[k], equal_nan=True) for k in original)
         if not same:
             print("the refit differs from the survey's map: a comparison would mean nothing",
