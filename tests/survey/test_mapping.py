@@ -119,6 +119,9 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     np.testing.assert_array_equal(other["distance_m"], metrics["distance_m"])
     np.testing.assert_array_equal(other["coverage"], metrics["coverage"])
     assert not np.array_equal(other["rmse_m"][1:], metrics["rmse_m"][1:])
+    assert refit.main([str(out), "--out", str(tmp_path / "reseeded"), "--map-seed", "5"]) == 0
+    reseeded = read_metrics(tmp_path / "reseeded" / "metrics.csv")
+    assert not np.array_equal(reseeded["rmse_m"][1:], metrics["rmse_m"][1:])
     assert refit.main([str(out), "--out", str(tmp_path / "bad"), "--map", "no_such=1"]) == 2
     assert "expected KEY=VALUE" in capsys.readouterr().err
 
