@@ -20,7 +20,6 @@ number of steps on the same minibatches): the script then exits with status 1 if
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import sys
 import tomllib
@@ -34,6 +33,7 @@ from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import ChunkEvent
 from bathyplan.survey.mapping import SurveyMapper, read_metrics, write_metrics
+from bathyplan.survey.outputs import read_recorded_beams
 from bathyplan.world.sonar import Beams
 
 
@@ -74,24 +74,19 @@ def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = No
     mapper = SurveyMapper(scenario, online_map, config.metrics)
     original = read_metrics(run_dir / "metrics.csv")
 
-    with np.load(run_dir / "beams.npz") as stored:
-        beams = dict(stored)  # an NpzFile would read a whole array again at every slice
-    omega = np.column_stack([beams["omega_xx"], beams["omega_xy"], beams["omega_yy"]])
-    with (run_dir / "chunks.csv").open() as fh:
-        chunks = [(int(r["pings_end"]), int(r["beams_end"]), float(r["duration_s"]))
-                  for r in csv.DictReader(fh)]
+    beams = read_recorded_beams(run_dir)
     dt = 1.0 / config.sonar.ping_rate
     ds = config.vehicle.speed * dt
     first = 0
-    for pings, last, duration in chunks:
-        x, y = beams["x"][first:last], beams["y"][first:last]
-        session.add_beams(x, y, beams["z"][first:last], omega[first:last])
+    for pings, last, duration in beams.chunks:
+        x, y, z, omega = (a[first:last] for a in (beams.x, beams.y, beams.z, beams.omega))
+        session.add_beams(x, y, z, omega)
         distance = pings * ds
         k = int(np.argmin(np.abs(original["distance_m"] - distance)))
         coverage = float(original["coverage"][k]) if abs(original["distance_m"][k] - distance) \
             < 1e-2 else float("nan")
-        event = ChunkEvent(Beams(x=x, y=y, z=beams["z"][first:last], omega=omega[first:last],
-                                 true_xy=np.empty((0, 2)), pings=np.empty(0, np.int64)),
+        event = ChunkEvent(Beams(x=x, y=y, z=z, omega=omega, true_xy=np.empty((0, 2)),
+                                 pings=np.empty(0, np.int64)),
                            pings * dt, distance, duration, coverage, pings, last)
         first = last
         mapper.before_training(event)

@@ -14,7 +14,6 @@ this computer's speed, so such a run is replayed but not compared.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -27,7 +26,7 @@ from bathyplan.errors import BathyplanError
 from bathyplan.registry import make_map, make_planner
 from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.live import LiveSession, fixed_clock_deadline
-from bathyplan.survey.outputs import read_plans
+from bathyplan.survey.outputs import read_plans, read_recorded_beams
 
 
 def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
@@ -39,12 +38,7 @@ def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
         if (run_dir / "metrics.csv").exists() else None
     session = LiveSession(scenario.area, planner, online_map)
 
-    with np.load(run_dir / "beams.npz") as stored:
-        beams = dict(stored)  # an NpzFile would read a whole array again at every slice
-    omega = np.column_stack([beams["omega_xx"], beams["omega_xy"], beams["omega_yy"]])
-    with (run_dir / "chunks.csv").open() as fh:
-        chunks = [(int(r["pings_end"]), int(r["beams_end"]), float(r["duration_s"]))
-                  for r in csv.DictReader(fh)]
+    beams = read_recorded_beams(run_dir)
     poses = np.loadtxt(run_dir / "trajectory_estimated.csv", delimiter=",", skiprows=1,
                        usecols=(0, 2, 3, 4), ndmin=2)
     recorded = read_plans(run_dir / "plans.jsonl")
@@ -76,9 +70,9 @@ def replay(run_dir: Path) -> tuple[list[dict], list[dict]]:
 
     plans_due(0)
     first = 0
-    for pings, last, duration in chunks:
-        session.add_beams(beams["x"][first:last], beams["y"][first:last],
-                          beams["z"][first:last], omega[first:last])
+    for pings, last, duration in beams.chunks:
+        session.add_beams(beams.x[first:last], beams.y[first:last], beams.z[first:last],
+                          beams.omega[first:last])
         first = last
         while state["pose"] < len(poses) and poses[state["pose"], 0] <= pings * dt + 1e-9:
             session.add_pose(*poses[state["pose"]])

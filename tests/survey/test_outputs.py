@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 import torch
 
+from bathyplan.errors import DataError
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.outputs import (
     navigation_error,
     numerics_fingerprint,
     platform_label,
+    read_recorded_beams,
     summary,
 )
 from bathyplan.world.scenarios import load_scenario
@@ -88,3 +90,19 @@ def test_the_numerics_fingerprint_changes_with_one_ulp_of_one_kernel(monkeypatch
 
     monkeypatch.setattr(torch.linalg, "solve_triangular", one_ulp_up)
     assert numerics_fingerprint() != before
+
+
+def test_recorded_beams_come_back_in_their_chunks_and_a_broken_folder_is_a_data_error(tmp_path):
+    n = 10
+    rng = np.random.default_rng(0)
+    values = {k: rng.normal(size=n).astype("f4")
+              for k in ("x", "y", "z", "omega_xx", "omega_xy", "omega_yy")}
+    np.savez_compressed(tmp_path / "beams.npz", **values)
+    (tmp_path / "chunks.csv").write_text("pings_end,beams_end,duration_s\n2,4,10.0\n5,10,10.0\n")
+    beams = read_recorded_beams(tmp_path)
+    np.testing.assert_array_equal(beams.z, values["z"])
+    np.testing.assert_array_equal(beams.omega[:, 1], values["omega_xy"])
+    assert beams.chunks == [(2, 4, 10.0), (5, 10, 10.0)]
+    (tmp_path / "chunks.csv").unlink()
+    with pytest.raises(DataError, match="cannot read the recorded beams"):
+        read_recorded_beams(tmp_path)

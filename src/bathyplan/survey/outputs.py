@@ -11,12 +11,14 @@
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import math
 import platform
 import sys
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -272,6 +274,42 @@ def write_run(
     (out / "summary.json").write_text(
         json.dumps(finite_or_null(info), indent=2, allow_nan=False) + "\n")
     return info
+
+
+@dataclass(frozen=True)
+class RecordedBeams:
+    """A run's beams as the survey fed them to the map (``beams.npz``, ``chunks.csv``).
+
+    Attributes:
+        x, y, z: (n,) beam positions, local frame, m (z elevation, positive up).
+        omega: (n, 3) uncertain-input covariance entries [xx, xy, yy], m^2.
+        chunks: per chunk of pings, (pings flown, beams stored, duration s) at its end.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    omega: np.ndarray
+    chunks: list[tuple[int, int, float]]
+
+
+def read_recorded_beams(run_dir: Path) -> RecordedBeams:
+    """The beams of a run and the chunks they came in, to feed a map again as the survey did.
+
+    Raises:
+        DataError: ``beams.npz`` or ``chunks.csv`` is missing or unreadable.
+    """
+    try:
+        with np.load(run_dir / "beams.npz") as stored:
+            # Read each array once: an NpzFile decompresses a whole array at every access.
+            x, y, z = stored["x"], stored["y"], stored["z"]
+            omega = np.column_stack([stored["omega_xx"], stored["omega_xy"], stored["omega_yy"]])
+        with (run_dir / "chunks.csv").open() as fh:
+            chunks = [(int(r["pings_end"]), int(r["beams_end"]), float(r["duration_s"]))
+                      for r in csv.DictReader(fh)]
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"{run_dir}: cannot read the recorded beams ({exc})") from None
+    return RecordedBeams(x, y, z, omega, chunks)
 
 
 def read_plans(path: Path) -> list[dict]:
