@@ -84,6 +84,10 @@ def _covariance_root(covariance: torch.Tensor) -> torch.Tensor:
         return evecs * evals.sqrt().unsqueeze(-2)
 
 
+_JITTER = 1e-6
+"""Added to the diagonal of every joint covariance the acquisitions sample through."""
+
+
 class PosteriorModel(Model):
     """A single-output BoTorch model backed by a frozen sparse posterior (relative units), its
     mean passed through the UCB's mean term (:func:`~bathyplan.planners.value.ucb_mean_term`).
@@ -95,7 +99,7 @@ class PosteriorModel(Model):
 
     posterior_class: type[GPyTorchPosterior] = DenseGPyTorchPosterior
 
-    def __init__(self, posterior: MapPosterior, jitter: float = 1e-6,
+    def __init__(self, posterior: MapPosterior, jitter: float = _JITTER,
                  mean_term: str = "none", closed_form_gradient: bool = False) -> None:
         super().__init__()
         self._posterior = posterior
@@ -180,7 +184,8 @@ def optimise_ucb(
     acquisition = _ucb_acquisition(posterior, beta, q, seed, mc_samples, exclude, mean_term,
                                    pending, closed_form_gradient)
     options: dict[str, Any] = {"maxiter": maxiter, "seed": seed}
-    if mc_ftol > 0 and not isinstance(_unpenalised(acquisition), UpperConfidenceBound):
+    analytic = q == 1 and (pending is None or len(pending) == 0)
+    if mc_ftol > 0 and not analytic:
         # L-BFGS-B takes either factr (its default, 1e7 machine epsilons) or ftol.
         options.update(ftol=mc_ftol, factr=None)
     box = torch.as_tensor(bounds, dtype=torch.float64)
@@ -225,11 +230,6 @@ def _ucb_acquisition(posterior: MapPosterior, beta: float, q: int, seed: int, mc
     return acquisition
 
 
-def _unpenalised(acquisition: AcquisitionFunction) -> AcquisitionFunction:
-    return acquisition.raw_acqf if isinstance(acquisition, PenalizedAcquisitionFunction) \
-        else acquisition
-
-
 @dataclass(frozen=True)
 class UCBProblem:
     """One qUCB optimisation among several optimised together (:func:`optimise_qucb_together`).
@@ -265,7 +265,7 @@ def stacked_qucb(stack: PosteriorStack, points: torch.Tensor, which: torch.Tenso
     """
     mean, covariance = stack.joint_relative(points, which)
     q = covariance.shape[-1]
-    covariance = covariance + 1e-6 * torch.eye(q, dtype=covariance.dtype)
+    covariance = covariance + _JITTER * torch.eye(q, dtype=covariance.dtype)
     root = psd_safe_cholesky(covariance)  # (b, q, q)
     draws = ucb_mean_term(mean, mean_term).unsqueeze(-2) \
         + base_samples[which] @ root.mT  # (b, n, q)
