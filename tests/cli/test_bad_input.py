@@ -170,6 +170,8 @@ CASES = {
     "campaign over a foreign folder": ([*CAMPAIGN, "--out", "{t}/foreign"],
                                        "not a campaign folder"),
     "campaign with 0 seeds": ([*CAMPAIGN, "--out", "{t}/c0", "--seeds", "0"], "--seeds"),
+    "campaign with a backward seed range": ([*CAMPAIGN, "--out", "{t}/c0", "--seeds", "5-2"],
+                                            "backwards"),
     "campaign with 0 workers": ([*CAMPAIGN, "--out", "{t}/c0", "--workers", "0"], "--workers"),
     "campaign unknown planner": ([*CAMPAIGN, "--out", "{t}/c0", "--planners", "zz"],
                                  "unknown planner"),

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from bathyplan.cli.main import main
+from bathyplan.errors import ConfigError
+from bathyplan.experiments.campaign import parse_seeds
 from bathyplan.experiments.report import FINISH_MARGIN
 
 TINY = """
@@ -62,6 +64,31 @@ def test_campaign_runs_every_combination_and_resumes(tmp_path, capsys):
     assert main(_campaign(tmp_path, out)) == 0
     assert "1 run, 3 already complete, 0 failed" in capsys.readouterr().out
     assert _finished(out) == expected and not any((out / ".incomplete").iterdir())
+
+
+def test_seeds_are_a_count_or_a_list_of_seeds_and_ranges():
+    assert parse_seeds("3") == [0, 1, 2]
+    assert parse_seeds(" 7-9 ") == [7, 8, 9]
+    assert parse_seeds("0,3,5-6") == [0, 3, 5, 6]
+    assert parse_seeds("0") == []  # campaign_runs refuses it
+    for text, message in (("3-1", "backwards"), ("2,1-3", "twice"), ("a", "a count"),
+                          ("1-", "a count"), ("-2", "a count"), ("", "a count")):
+        with pytest.raises(ConfigError, match=message):
+            parse_seeds(text)
+
+
+def test_chosen_seeds_run_alone_and_a_later_count_skips_them(tmp_path, capsys):
+    out = tmp_path / "camp"
+    chosen = _campaign(tmp_path, out)
+    chosen[chosen.index("lawnmower,myopic")] = "lawnmower"
+    chosen[chosen.index("--seeds") + 1] = "1-2"
+    assert main(chosen) == 0
+    assert _finished(out) == ["synthetic/lawnmower/seed001", "synthetic/lawnmower/seed002"]
+    chosen[chosen.index("--seeds") + 1] = "3"
+    capsys.readouterr()
+    assert main(chosen) == 0
+    assert "1 run, 2 already complete, 0 failed" in capsys.readouterr().out
+    assert len(_finished(out)) == 3
 
 
 def test_a_failing_run_is_recorded_and_does_not_stop_the_campaign(tmp_path):

@@ -80,7 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     campaign = sub.add_parser("campaign", help="many seeds x planners x scenarios, resumable")
     campaign.add_argument("--scenarios", required=True, help="comma-separated scenario names")
     campaign.add_argument("--planners", required=True, help="comma-separated planner names")
-    campaign.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    campaign.add_argument("--seeds", default="10",
+                          help="a count N (seeds 0..N-1; default 10), or seeds and ranges: "
+                               "0,3,7-9")
     campaign.add_argument("--out", type=Path, required=True, help="campaign folder")
     campaign.add_argument("--budget", type=float,
                           help="distance budget, m (default: each scenario's lawn-mower length)")
@@ -273,7 +275,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from bathyplan.experiments.campaign import campaign_runs, run_campaign
+    from bathyplan.experiments.campaign import campaign_runs, parse_seeds, run_campaign
 
     config = RunConfig.from_dict(read_toml(args.config) if args.config else {})
     if args.budget is not None:
@@ -285,7 +287,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         if name not in NAMED_SCENARIOS:
             raise ConfigError(f"unknown scenario {name!r}; choose from {', '.join(NAMED_SCENARIOS)}")
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
-    specs = campaign_runs(scenarios, planners, args.seeds)
+    specs = campaign_runs(scenarios, planners, parse_seeds(args.seeds))
     results = run_campaign(specs, args.out, config, args.workers, progress=not args.no_progress,
                            backend=args.backend, address=args.address, force=args.force)
     failed = [r for r in results if r["status"] == "failed"]

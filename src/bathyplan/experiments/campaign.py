@@ -67,17 +67,51 @@ class RunSpec:
         return f"{self.scenario}/{self.planner}/seed{self.seed:03d}"
 
 
-def campaign_runs(scenarios: Sequence[str], planners: Sequence[str], seeds: int
-                  ) -> list[RunSpec]:
-    """Every (scenario, planner, seed), seeds 0..seeds-1, after checking the names."""
+def parse_seeds(text: str) -> list[int]:
+    """The seeds named by ``--seeds``: a count ``N`` (seeds 0..N-1), or a comma-separated list
+    of seeds and inclusive ranges (``7-9``, ``0,3,5-6``), for running part of a campaign on
+    another machine or finishing chosen seeds first.
+
+    Raises:
+        ConfigError: not of that form, a range that runs backwards, a seed named twice, or no
+            seed at all.
+    """
+    text = text.strip()
+    if text.isdigit():
+        return list(range(int(text)))
+    seeds: list[int] = []
+    for part in text.split(","):
+        first, dash, last = part.strip().partition("-")
+        if not first.isdigit() or (dash and not last.isdigit()):
+            raise ConfigError(f"--seeds {text!r}: give a count (10), or seeds and ranges "
+                              "(0,3,7-9)")
+        low, high = int(first), int(last) if dash else int(first)
+        if high < low:
+            raise ConfigError(f"--seeds {text!r}: the range {part.strip()} runs backwards")
+        seeds.extend(range(low, high + 1))
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise ConfigError(f"--seeds {text!r} names seed(s) {', '.join(map(str, repeated))} "
+                          "twice")
+    return seeds
+
+
+def campaign_runs(scenarios: Sequence[str], planners: Sequence[str],
+                  seeds: int | Sequence[int]) -> list[RunSpec]:
+    """Every (scenario, planner, seed), after checking the names.
+
+    Args:
+        seeds: a count (seeds 0..seeds-1) or the seeds themselves.
+    """
     known = available_planners()
     unknown = [p for p in planners if p not in known]
     if unknown:
         raise ConfigError(f"unknown planner(s) {', '.join(unknown)}; choose from "
                           f"{', '.join(known)}")
-    if seeds < 1:
-        raise ConfigError("--seeds must be at least 1")
-    return [RunSpec(s, p, k) for k in range(seeds) for s in scenarios for p in planners]
+    chosen = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
+    if not chosen:
+        raise ConfigError("--seeds must name at least one seed")
+    return [RunSpec(s, p, k) for k in chosen for s in scenarios for p in planners]
 
 
 def run_settings(spec: RunSpec, config: RunConfig) -> RunConfig:
