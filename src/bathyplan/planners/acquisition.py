@@ -127,6 +127,23 @@ class PosteriorModel(Model):
         return self.posterior_class(MultivariateNormal(mean, cov + self._jitter * eye))
 
 
+def disc_penalty(points: torch.Tensor, centre: torch.Tensor,
+                 radius: float | torch.Tensor) -> torch.Tensor:
+    """Sum over the batch of ``max(0, 1 - d / radius)``, d a point's distance to the centre.
+
+    Args:
+        points: (..., q, 2) candidates, m.
+        centre: the disc's centre, broadcastable against ``points``: (2,), or (..., 1, 2) for
+            one disc per batch.
+        radius: the disc's radius, m: a float, or (..., 1) for one disc per batch.
+
+    Returns:
+        (...,) penalties: zero outside the disc, 1 per point at its centre.
+    """
+    distance = torch.linalg.vector_norm(points - centre, dim=-1)
+    return torch.clamp(1.0 - distance / radius, min=0.0).sum(-1)
+
+
 class DiscPenalty(torch.nn.Module):
     """Penalty of points inside a disc: sum over the batch of ``max(0, 1 - d / radius)``.
 
@@ -141,8 +158,7 @@ class DiscPenalty(torch.nn.Module):
         self.radius = float(radius)
 
     def forward(self, X: torch.Tensor) -> torch.Tensor:
-        distance = torch.linalg.vector_norm(X - self.centre.to(X), dim=-1)
-        return torch.clamp(1.0 - distance / self.radius, min=0.0).sum(-1)
+        return disc_penalty(X, self.centre.to(X), self.radius)
 
 
 def optimise_ucb(
@@ -272,9 +288,8 @@ def stacked_qucb(stack: PosteriorStack, points: torch.Tensor, which: torch.Tenso
     average = draws.mean(dim=-2, keepdim=True)
     ucb = (average + math.sqrt(beta * math.pi / 2) * (draws - average).abs()).amax(-1).mean(-1)
     disc = discs[which]
-    distance = torch.linalg.vector_norm(points - disc[:, None, :2], dim=-1)
-    penalty = torch.clamp(1.0 - distance / disc[:, None, 2], min=0.0).sum(-1)
-    return ucb - _penalty_weight(beta) * penalty
+    return ucb - _penalty_weight(beta) * disc_penalty(points, disc[:, None, :2],
+                                                      disc[:, None, 2])
 
 
 def optimise_qucb_together(
