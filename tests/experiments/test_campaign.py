@@ -227,6 +227,26 @@ def test_report_says_never_and_gives_the_lawnmower_no_saving(tmp_path):
     assert lawnmower.split("|")[column].strip() == "—"
 
 
+def test_report_gives_the_seabeds_fine_relief_beside_the_lawnmowers_final_rmse(tmp_path):
+    from bathyplan.survey.evaluate import load_run_scenario
+    from bathyplan.world.bathymetry import fine_relief_rms
+
+    out = tmp_path / "camp"
+    argv = _campaign(tmp_path, out)
+    argv[argv.index("lawnmower,myopic")] = "lawnmower"
+    assert main(argv) == 0
+    assert main(["report", str(out)]) == 0
+    world, _ = load_run_scenario(out / "synthetic/lawnmower/seed000")
+    relief = fine_relief_rms(world.bathymetry, world.area.cell_mask(world.bathymetry))
+    line = next(line for line in (out / "report.md").read_text().splitlines()
+                if line.startswith("Seabed relief finer than"))
+    assert " / ".join(f"{v:.3f}" for v in relief.values()) in line
+    assert list(relief.values()) == sorted(relief.values())  # coarser scales hold more relief
+    finals = [json.loads((out / f"synthetic/lawnmower/seed{k:03d}/summary.json").read_text())
+              ["rmse_final_m"] for k in (0, 1)]
+    assert f"final RMSE here is {np.mean(finals):.3f} m" in line
+
+
 def test_a_resume_with_other_settings_is_refused_and_force_redoes_exactly_those(tmp_path):
     out = tmp_path / "camp"
     argv = _campaign(tmp_path, out)

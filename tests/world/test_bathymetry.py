@@ -52,3 +52,34 @@ def test_invalid_grids_are_refused(grid):
 def test_non_positive_cell_size_is_refused():
     with pytest.raises(DataError):
         Bathymetry(np.zeros((3, 3)), 0.0)
+
+
+def test_fine_relief_of_a_plane_is_zero_and_of_a_sinusoid_follows_the_gaussian_filter():
+    from bathyplan.world.bathymetry import fine_relief_rms
+
+    cell, wavelength, amplitude = 0.5, 10.0, 2.0
+    x = (np.arange(400) + 0.5) * cell
+    xx, yy = np.meshgrid(x, x)
+    mask = (xx > 40) & (xx < 160) & (yy > 40) & (yy < 160)  # 40 m from every grid edge
+    flat = fine_relief_rms(Bathymetry(0.1 * xx - 0.05 * yy - 15.0, cell), mask, (2.0, 5.0))
+    assert max(flat.values()) < 1e-3
+    wavy = Bathymetry(-15.0 + amplitude * np.sin(2 * np.pi * xx / wavelength), cell)
+    for scale, rms in fine_relief_rms(wavy, mask, (1.0, 2.0, 5.0)).items():
+        kept = np.exp(-2 * np.pi ** 2 * scale ** 2 / wavelength ** 2)
+        assert rms == pytest.approx(amplitude / np.sqrt(2) * (1 - kept), rel=0.02)
+
+
+def test_fine_relief_leaves_no_data_out_and_refuses_a_wrong_mask():
+    from bathyplan.world.bathymetry import fine_relief_rms
+
+    bathy = plane(shape=(80, 80))
+    elevation = bathy.elevation.copy()
+    elevation[30:40, 30:40] = np.nan
+    holed = Bathymetry(elevation, 0.5)
+    mask = np.ones(holed.shape, dtype=bool)
+    relief = fine_relief_rms(holed, mask, (2.0,))
+    assert np.isfinite(relief[2.0]) and relief[2.0] < 0.05  # a plane, edges and hole included
+    with pytest.raises(DataError, match="mask"):
+        fine_relief_rms(holed, mask[:10], (2.0,))
+    with pytest.raises(DataError, match="positive"):
+        fine_relief_rms(holed, mask, (0.0,))

@@ -26,6 +26,9 @@
   in bands of distance to the nearest beam (``final_error_by_beam_distance`` in each run's
   summary; for runs made before it was recorded, recomputed once from ``map_final.pt`` and
   ``beams.npz`` and kept in the run folder as ``final_error_by_beam_distance.json``).
+- The seabed's fine relief: the RMS of its relief finer than 2, 5 and 10 m over the area, a
+  floor no map that does not resolve features that small can go below (recomputed from the
+  first run's scenario).
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ from bathyplan.registry import make_map
 from bathyplan.survey.coverage import SWEEP_BOUND_SHARES
 from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
 from bathyplan.survey.outputs import platform_label, read_plans
+from bathyplan.world.bathymetry import fine_relief_rms
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
           ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
@@ -69,7 +73,8 @@ def load_runs(root: Path, derived: bool = True) -> dict[tuple[str, str], list[di
         scenario, planner = folder.parent.parent.name, folder.parent.name
         summary = _read_json(summary_path)
         runs.setdefault((scenario, planner), []).append({
-            "seed": folder.name, "metrics": read_metrics(folder / "metrics.csv"),
+            "seed": folder.name, "folder": folder,
+            "metrics": read_metrics(folder / "metrics.csv"),
             "summary": summary, "plans": read_plans(folder / "plans.jsonl"),
             "error_bands": error_bands(folder, summary) if derived else None,
             "sweep_bound": sweep_bound_of(folder, summary, bounds) if derived else None})
@@ -182,6 +187,29 @@ def error_band_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> 
             "squared error / RMSE in m):", "",
             "| planner | runs | " + " | ".join(names) + " |",
             "| --- | --- | " + " | ".join("---" for _ in names) + " |", *lines, ""]
+
+
+def fine_relief_lines(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
+    """Markdown: the scenario's seabed relief finer than :data:`FINE_RELIEF_SCALES_M`, over its
+    area (:func:`~bathyplan.world.bathymetry.fine_relief_rms`), beside the lawn-mower's final
+    RMSE; nothing (and a line on stderr) when the run's bathymetry cannot be read."""
+    from bathyplan.survey.evaluate import load_run_scenario
+
+    group = next(g for (name, _), g in sorted(runs.items()) if name == scenario)
+    try:
+        world, _ = load_run_scenario(group[0]["folder"])
+    except DataError as exc:
+        print(f"bathyplan: {scenario}: no fine relief ({exc})", file=sys.stderr)
+        return []
+    relief = fine_relief_rms(world.bathymetry, world.area.cell_mask(world.bathymetry))
+    lawnmower = runs.get((scenario, "lawnmower"))
+    beside = (f"; the lawn-mower's mean final RMSE here is "
+              f"{np.mean([r['summary']['rmse_final_m'] for r in lawnmower]):.3f} m"
+              if lawnmower else "")
+    return [f"Seabed relief finer than {' / '.join(f'{s:g}' for s in relief)} m (the depth "
+            f"minus its Gaussian smoothing of that standard deviation, RMS over the area): "
+            f"{' / '.join(f'{v:.3f}' for v in relief.values())} m{beside}. A map that does not "
+            "resolve features that small cannot end below it on any path.", ""]
 
 
 def _read_json(path: Path) -> dict:
@@ -802,6 +830,7 @@ def write_report(root: Path) -> Path:
             lines += [f"Targets on {scenario} (docs/design.md, \"Evaluation\"), on the runs "
                       "above:", "", *targets]
         lines += error_band_table(runs, scenario)
+        lines += fine_relief_lines(runs, scenario)
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
               "| planner | component | time |", "| --- | --- | --- |"]
     lines += [f"| {p} | {c} | {t} |" for p, c, t in timing_table(runs)]

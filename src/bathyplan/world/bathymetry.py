@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter
 
 from bathyplan.errors import DataError
 
@@ -159,3 +160,57 @@ class Bathymetry:
     def __repr__(self) -> str:
         ny, nx = self.shape
         return f"Bathymetry({self.name!r}, {ny}x{nx} cells of {self.cell_size:.4g} m)"
+
+
+FINE_RELIEF_SCALES_M = (2.0, 5.0, 10.0)
+"""The scales at which campaign reports give the seabed's fine relief (:func:`fine_relief_rms`)."""
+
+
+def fine_relief_rms(bathymetry: Bathymetry, mask: np.ndarray,
+                    scales_m: tuple[float, ...] = FINE_RELIEF_SCALES_M) -> dict[float, float]:
+    """RMS of the seabed's relief finer than each scale, over the masked cells.
+
+    The relief finer than a scale s is the elevation minus its Gaussian smoothing of standard
+    deviation s (no-data cells and cells beyond the grid left out of the smoothing by
+    normalised convolution). A map that cannot represent features of about that size cannot
+    end with an RMSE below it on any path, however dense its beams: it tells a floor of the
+    seabed, not of a planner (docs/design.md, "Where the final error is").
+
+    Args:
+        bathymetry: the seabed.
+        mask: (ny, nx) boolean, the cells to score (a survey area's ``cell_mask``).
+        scales_m: the smoothing scales, m, each positive.
+
+    Returns:
+        {scale: RMS in m} over the masked cells that hold data; NaN if none does.
+
+    Raises:
+        DataError: a mask of another shape, or a scale that is not positive.
+    """
+    if mask.shape != bathymetry.shape:
+        raise DataError(f"{bathymetry.name}: a cell mask of shape {mask.shape} for a grid of "
+                        f"{bathymetry.shape}")
+    if not all(np.isfinite(s) and s > 0 for s in scales_m):
+        raise DataError(f"fine relief scales must be positive, got {scales_m}")
+    rows, cols = np.nonzero(mask)
+    if rows.size == 0:
+        return {float(s): float("nan") for s in scales_m}
+    # Only the cells within 4 sigma of the mask weigh in the smoothing: crop to them.
+    pad = int(np.ceil(4.0 * max(scales_m) / bathymetry.cell_size))
+    r0, r1 = max(rows.min() - pad, 0), rows.max() + pad + 1
+    c0, c1 = max(cols.min() - pad, 0), cols.max() + pad + 1
+    elevation = bathymetry.elevation[r0:r1, c0:c1].astype(np.float64)
+    inside = mask[r0:r1, c0:c1]
+    valid = np.isfinite(elevation)
+    filled = np.where(valid, elevation, 0.0)
+    scored = inside & valid
+    result = {}
+    for scale in scales_m:
+        sigma = float(scale) / bathymetry.cell_size
+        weight = gaussian_filter(valid.astype(np.float64), sigma, mode="constant")
+        smooth = gaussian_filter(filled, sigma, mode="constant") / np.maximum(weight, 1e-12)
+        residual = (elevation - smooth)[scored]
+        result[float(scale)] = (float(np.sqrt(np.mean(residual ** 2))) if residual.size
+                                else float("nan"))
+    return result
+
