@@ -26,9 +26,9 @@
   in bands of distance to the nearest beam (``final_error_by_beam_distance`` in each run's
   summary; for runs made before it was recorded, recomputed once from ``map_final.pt`` and
   ``beams.npz`` and kept in the run folder as ``final_error_by_beam_distance.json``).
-- The seabed's fine relief: the RMS of its relief finer than 2, 5 and 10 m over the area, a
-  floor no map that does not resolve features that small can go below (recomputed from the
-  first run's scenario).
+- The seabed's fine relief: the RMS of its relief finer than 2, 5 and 10 m over the area,
+  about the error of a map that smooths the seabed at that scale (recomputed from the first
+  run's scenario).
 """
 
 from __future__ import annotations
@@ -208,8 +208,8 @@ def fine_relief_lines(runs: dict[tuple[str, str], list[dict]], scenario: str) ->
               if lawnmower else "")
     return [f"Seabed relief finer than {' / '.join(f'{s:g}' for s in relief)} m (the depth "
             f"minus its Gaussian smoothing of that standard deviation, RMS over the area): "
-            f"{' / '.join(f'{v:.3f}' for v in relief.values())} m{beside}. A map that does not "
-            "resolve features that small cannot end below it on any path.", ""]
+            f"{' / '.join(f'{v:.3f}' for v in relief.values())} m{beside}. That is about the "
+            "error of a map that smooths the seabed at that scale, on any path.", ""]
 
 
 def _read_json(path: Path) -> dict:

@@ -172,9 +172,10 @@ def fine_relief_rms(bathymetry: Bathymetry, mask: np.ndarray,
 
     The relief finer than a scale s is the elevation minus its Gaussian smoothing of standard
     deviation s (no-data cells and cells beyond the grid left out of the smoothing by
-    normalised convolution). A map that cannot represent features of about that size cannot
-    end with an RMSE below it on any path, however dense its beams: it tells a floor of the
-    seabed, not of a planner (docs/design.md, "Where the final error is").
+    normalised convolution). It is about the error of a map that smooths the seabed at that
+    scale, however dense its beams: a floor set by the seabed and the map's resolution, not by
+    a path (docs/design.md, "Where the final error is"). Near the grid's edge or a hole the
+    smoothing is one-sided and adds a part of the local slope.
 
     Args:
         bathymetry: the seabed.
