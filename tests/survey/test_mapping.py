@@ -124,6 +124,18 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     assert not np.array_equal(reseeded["rmse_m"][1:], metrics["rmse_m"][1:])
     assert refit.main([str(out), "--out", str(tmp_path / "bad"), "--map", "no_such=1"]) == 2
     assert "expected KEY=VALUE" in capsys.readouterr().err
+    # The resolution example: the final map is closer to the truth smoothed at some scale
+    # than to the truth itself, and its RMSE is the run's (scored there on every other cell).
+    spec = importlib.util.spec_from_file_location("map_resolution", EXAMPLES / "map_resolution.py")
+    resolution = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(resolution)
+    assert resolution.main([str(out), "--scales", "2,5,10"]) == 0
+    said = capsys.readouterr().out
+    final = float(said.split("final RMSE ")[1].split(" m")[0])
+    closest = float(said.split("closest at ")[1].split("(")[1].split(" m")[0])
+    assert final == pytest.approx(summary["rmse_final_m"], rel=0.05) and closest < final
+    assert resolution.main([str(tmp_path / "same"), "--scales", "2"]) == 2
+    assert "map_resolution: error:" in capsys.readouterr().err
 
 
 def test_evaluate_reads_a_user_grid_as_the_survey_did(tmp_path, monkeypatch):

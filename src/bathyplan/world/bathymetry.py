@@ -202,16 +202,30 @@ def fine_relief_rms(bathymetry: Bathymetry, mask: np.ndarray,
     c0, c1 = max(cols.min() - pad, 0), cols.max() + pad + 1
     elevation = bathymetry.elevation[r0:r1, c0:c1].astype(np.float64)
     inside = mask[r0:r1, c0:c1]
-    valid = np.isfinite(elevation)
-    filled = np.where(valid, elevation, 0.0)
-    scored = inside & valid
+    scored = inside & np.isfinite(elevation)
     result = {}
     for scale in scales_m:
-        sigma = float(scale) / bathymetry.cell_size
-        weight = gaussian_filter(valid.astype(np.float64), sigma, mode="constant")
-        smooth = gaussian_filter(filled, sigma, mode="constant") / np.maximum(weight, 1e-12)
-        residual = (elevation - smooth)[scored]
+        residual = (elevation - smoothed(elevation, scale / bathymetry.cell_size))[scored]
         result[float(scale)] = (float(np.sqrt(np.mean(residual ** 2))) if residual.size
                                 else float("nan"))
     return result
+
+
+def smoothed(elevation: np.ndarray, sigma_cells: float) -> np.ndarray:
+    """Gaussian smoothing of a grid with no-data, by normalised convolution.
+
+    Args:
+        elevation: (ny, nx) grid, NaN where there is no data.
+        sigma_cells: the Gaussian's standard deviation, in cells.
+
+    Returns:
+        (ny, nx) float64: the weighted mean of the valid cells around each cell (the cells
+        beyond the grid and the no-data cells carry no weight); NaN where none is near.
+    """
+    elevation = np.asarray(elevation, dtype=np.float64)
+    valid = np.isfinite(elevation)
+    weight = gaussian_filter(valid.astype(np.float64), sigma_cells, mode="constant")
+    total = gaussian_filter(np.where(valid, elevation, 0.0), sigma_cells, mode="constant")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(weight > 1e-9, total / weight, np.nan)
 
