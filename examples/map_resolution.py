@@ -46,7 +46,8 @@ def resolution(run: Path, scales: list[float]) -> None:
         return float(np.sqrt(np.mean(values[inside] ** 2)))
 
     local = truth[rows, cols]
-    print(f"{run}: final RMSE {rms(mean - local):.4f} m over {int(inside.sum()):,} cells")
+    final = rms(mean - local)
+    print(f"{run}: final RMSE {final:.4f} m over {int(inside.sum()):,} cells")
     found = []
     for scale in scales:
         smooth = smoothed(truth, scale / cell)[rows, cols]
@@ -55,7 +56,7 @@ def resolution(run: Path, scales: list[float]) -> None:
               f"relief finer than it {found[-1][2]:.4f} m")
     closest, scale, finer = min(found)
     print(f"    closest at {scale:g} m ({closest:.4f} m): relief finer than that is "
-          f"{finer:.4f} m of the map's {rms(mean - local):.4f} m")
+          f"{finer:.4f} m of the map's {final:.4f} m")
 
 
 def main(argv: list[str] | None = None) -> int:

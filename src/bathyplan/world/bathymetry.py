@@ -228,4 +228,3 @@ def smoothed(elevation: np.ndarray, sigma_cells: float) -> np.ndarray:
     total = gaussian_filter(np.where(valid, elevation, 0.0), sigma_cells, mode="constant")
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(weight > 1e-9, total / weight, np.nan)
-
