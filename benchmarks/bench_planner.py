@@ -9,12 +9,14 @@ paper measured t_r = 15 s on a Jetson Orin (3.5 + 10.7 + 0.8 s); the target here
 of at most 5 s.
 
 It times one qUCB evaluation with its gradient (what BoTorch's optimiser repeats about 40 times
-per tree expansion) with the planner's ``DenseGPyTorchPosterior`` against BoTorch's
-``GPyTorchPosterior`` on the same map and batches, as a ratio, and checks that both give the
-same values and gradients to the bit (``--acquisition-evals 0`` skips it); then the same
-operations on plain tensors, which tells what BoTorch's per-call machinery costs, and one call
-of ten restarts against five calls of two (what batching the tree's five depth-1 optimisations
-into one would save).
+per tree expansion) three ways on the same map and batches: BoTorch's classes with its own
+``GPyTorchPosterior``, with the ``DenseGPyTorchPosterior``, and the planner's
+``PenalisedQUCB`` (the same operations on plain tensors), as ratios, and checks that all three
+give the same values and gradients to the bit (``--acquisition-evals 0`` skips it); then one
+call of ten restarts against five calls of two (what batching the tree's five depth-1
+optimisations into one would save). ``--botorch-qucb`` also plans the same poses with
+BoTorch's classes in the planner (its qUCB before 2026-12-21) first, as the baseline of the
+ratios, which then also say whether the viewpoints are the same.
 
 It also conditions a map (the trained kernel and inducing points, q at the prior) on real and
 fantasised beams both ways: the closed form used by the tree, and the slow way (GPyTorch's ELBO
@@ -28,7 +30,7 @@ settings in TOML syntax) adds one more planner, e.g. ``--variant 'batch_siblings
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
         [--scenario sh2007-5ha] [--variant 'frontier_in_batch = "always"']
-        [--prediction-batch 65536] [--slow-steps 0] [--acquisition-evals 0]
+        [--prediction-batch 65536] [--slow-steps 0] [--acquisition-evals 0] [--botorch-qucb]
 
 The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
 relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
@@ -39,6 +41,7 @@ sh2007-10ha --warmup 3000`` measures that case.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import statistics
@@ -51,12 +54,12 @@ from botorch.acquisition import qUpperConfidenceBound
 from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
-from linear_operator.utils.cholesky import psd_safe_cholesky
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import BathyplanError, ConfigError
 from bathyplan.map.svgp import MapConfig
-from bathyplan.planners.acquisition import DiscPenalty, PosteriorModel
+from bathyplan.planners import acquisition as planner_acquisition
+from bathyplan.planners.acquisition import DiscPenalty, PenalisedQUCB, PosteriorModel
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.value import swath_points
 from bathyplan.registry import make_planner
@@ -114,27 +117,65 @@ class _GPyTorchSampled(PosteriorModel):
     posterior_class = GPyTorchPosterior
 
 
+def _botorch_qucb(model, seed: int, centre, radius: float, weight: float):
+    """BoTorch's penalised qUCB on ``model`` (what ``PenalisedQUCB`` computes)."""
+    return PenalizedAcquisitionFunction(
+        qUpperConfidenceBound(model, beta=100.0,
+                              sampler=SobolQMCNormalSampler(torch.Size([64]), seed=seed)),
+        DiscPenalty(centre, radius), weight)
+
+
+@contextlib.contextmanager
+def _botorch_classes_in_the_planner():
+    """The planner's qUCB as it was before 2026-12-21: BoTorch's classes, same arguments."""
+    original = planner_acquisition._ucb_acquisition
+
+    def botorch_acquisition(posterior, beta, q, seed, mc_samples, exclude, mean_term,
+                            pending=None, closed_form_gradient=False):
+        has_pending = pending is not None and len(pending) > 0
+        if q == 1 and not has_pending:
+            return original(posterior, beta, q, seed, mc_samples, exclude, mean_term, pending,
+                            closed_form_gradient)
+        model = PosteriorModel(posterior, mean_term=mean_term,
+                               closed_form_gradient=closed_form_gradient)
+        acquisition = qUpperConfidenceBound(
+            model, beta=beta, sampler=SobolQMCNormalSampler(torch.Size([mc_samples]), seed=seed),
+            X_pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
+        if exclude is None:
+            return acquisition
+        return PenalizedAcquisitionFunction(acquisition, DiscPenalty(exclude[:2], exclude[2]),
+                                            planner_acquisition._penalty_weight(beta))
+
+    planner_acquisition._ucb_acquisition = botorch_acquisition
+    try:
+        yield
+    finally:
+        planner_acquisition._ucb_acquisition = original
+
+
 def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
     """Time ``evals`` qUCB evaluations with their gradient (q = 3, the planner's beta, samples
-    and excluded disc) per posterior class, on the raw-sample batch (64) and the restart batch
-    (2) of BoTorch's optimiser; print the medians of 5 repeats (CPU time), their ratio and
-    whether the two give the same values and gradients."""
+    and excluded disc) three ways, on the raw-sample batch (64) and the restart batch (2) of
+    BoTorch's optimiser; print the medians of 5 repeats (CPU time), their ratios and whether
+    all give the same values and gradients."""
     x0, y0, x1, y1 = scenario.area.bounds
     centre = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
     generator = torch.Generator().manual_seed(0)
     print(f"One qUCB evaluation with its gradient ({evals} per repeat, CPU time, median of 5):")
-    dense_ms = {}
+    plain_ms = {}
     for batch in (64, 10, 2):
         unit = torch.rand(batch, 3, 2, generator=generator, dtype=torch.float64)
         points = torch.tensor([x0, y0], dtype=torch.float64) + unit * torch.tensor(
             [x1 - x0, y1 - y0], dtype=torch.float64)
+        points[0, 0] = torch.tensor(centre, dtype=torch.float64) + 10.0  # inside the disc
         times, results = {}, {}
-        for label, model_class in (("GPyTorchPosterior", _GPyTorchSampled),
-                                   ("DenseGPyTorchPosterior", PosteriorModel)):
-            acquisition = PenalizedAcquisitionFunction(
-                qUpperConfidenceBound(model_class(posterior), beta=100.0,
-                                      sampler=SobolQMCNormalSampler(torch.Size([64]), seed=1)),
-                DiscPenalty(centre, 30.0), 22.0)
+        for label, acquisition in (
+                ("GPyTorchPosterior", _botorch_qucb(_GPyTorchSampled(posterior), 1, centre,
+                                                    30.0, 22.0)),
+                ("DenseGPyTorchPosterior", _botorch_qucb(PosteriorModel(posterior), 1, centre,
+                                                         30.0, 22.0)),
+                ("PenalisedQUCB", PenalisedQUCB(PosteriorModel(posterior), 100.0, 64, 1,
+                                                exclude=(*centre, 30.0), weight=22.0))):
 
             def once(acquisition=acquisition, points=points):
                 x = points.clone().requires_grad_(True)
@@ -144,32 +185,18 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
 
             results[label] = once()
             times[label] = _median_ms(once, evals)
-        (v0, g0), (v1, g1) = results.values()
-        same = torch.equal(v0, v1) and torch.equal(g0, g1)
-        base, dense = times.values()
-        dense_ms[batch] = dense
+        (v0, g0), *others = results.values()
+        same = all(torch.equal(v0, v) and torch.equal(g0, g) for v, g in others)
+        base, dense, plain = times.values()
+        plain_ms[batch] = plain
         print(f"    batch {batch:>2} x q 3: GPyTorchPosterior {base:.3f} ms, "
-              f"DenseGPyTorchPosterior {dense:.3f} ms, {dense / base:.2f}x; "
+              f"DenseGPyTorchPosterior {dense:.3f} ms ({dense / base:.2f}x), PenalisedQUCB "
+              f"{plain:.3f} ms ({plain / dense:.2f}x the dense one's); "
               f"{'the same' if same else 'OTHER'} values and gradients")
-        # BoTorch's share: the same operations on plain tensors (not what the planner runs).
-        samples = acquisition.raw_acqf.sampler.base_samples.reshape(64, 3)
-
-        def plain(points=points, samples=samples):
-            x = points.clone().requires_grad_(True)
-            value = _plain_qucb(posterior, x, samples, 100.0, centre, 30.0, 22.0)
-            (gradient,) = torch.autograd.grad(value.sum(), x)
-            return value.detach(), gradient
-
-        v2, g2 = plain()
-        plain_ms = _median_ms(plain, evals)
-        print(f"    the same operations on plain tensors: {plain_ms:.3f} ms, "
-              f"{plain_ms / dense:.2f}x DenseGPyTorchPosterior's; values "
-              f"within {float((v1 - v2).abs().max() / v1.abs().max()):.0e}, gradients within "
-              f"{float((g1 - g2).abs().max() / g1.abs().max()):.0e} (relative)")
     # The tree's five depth-1 expansions optimise independently, two restarts each: one call
-    # for all ten restarts against five calls (the rows of a batch round as a batch does).
-    print(f"    ten restarts in one call against five calls of two: {dense_ms[10]:.3f} ms "
-          f"against {5 * dense_ms[2]:.3f} ms, {dense_ms[10] / (5 * dense_ms[2]):.2f}x")
+    # for all ten restarts against five calls of two (the rows of a batch round as a batch does).
+    print(f"    ten restarts in one call against five calls of two: {plain_ms[10]:.3f} ms "
+          f"against {5 * plain_ms[2]:.3f} ms, {plain_ms[10] / (5 * plain_ms[2]):.2f}x")
 
 
 def _median_ms(call, evals: int) -> float:
@@ -181,20 +208,6 @@ def _median_ms(call, evals: int) -> float:
             call()
         repeats.append((time.process_time() - t0) / evals * 1e3)
     return statistics.median(repeats)
-
-
-def _plain_qucb(posterior, x, samples, beta, centre, radius, weight) -> torch.Tensor:
-    """The planner's penalised qUCB (no mean term) at (b, q, 2) points ``x`` with (n, q) base
-    samples, as BoTorch computes it, on plain tensors: what its per-call machinery costs."""
-    mean, covariance = posterior.joint_relative(x)
-    q = covariance.shape[-1]
-    covariance = covariance + 1e-6 * torch.eye(q, dtype=covariance.dtype)
-    root = psd_safe_cholesky(covariance)
-    draws = (root @ samples.T + (mean * 0.0).unsqueeze(-1)).permute(2, 0, 1).contiguous()
-    average = draws.mean(dim=0)
-    ucb = (average + math.sqrt(beta * math.pi / 2) * (draws - average).abs()).amax(-1).mean(0)
-    disc = torch.linalg.vector_norm(x - torch.tensor(centre, dtype=x.dtype), dim=-1)
-    return ucb - weight * torch.clamp(1.0 - disc / radius, min=0.0).sum(-1)
 
 
 def main() -> None:
@@ -213,6 +226,9 @@ def main() -> None:
                         help="qUCB evaluations per repeat of the posterior-class timing "
                              "(0: skip it)")
     parser.add_argument("--device", default="cpu", help="torch device of the map (cpu, cuda)")
+    parser.add_argument("--botorch-qucb", action="store_true",
+                        help="first plan the same poses with BoTorch's qUCB classes in the "
+                             "planner (before 2026-12-21), the baseline of the ratios")
     parser.add_argument("--objectives", default="ucb",
                         help="path-value objectives to time on the same poses, the first the "
                              "baseline (e.g. ucb,variance)")
@@ -249,6 +265,11 @@ def main() -> None:
     settings = {f"objective {name}": {"objective": name} for name in args.objectives.split(",")}
     settings.update(variants)
     runs = {}
+    if args.botorch_qucb:
+        with _botorch_classes_in_the_planner():
+            runs["BoTorch's qUCB classes"] = _table_two(
+                make_planner("nonmyopic", scenario, config), posterior, scenario, args.plans,
+                "BoTorch's qUCB classes", beams)
     for label, overrides in settings.items():
         try:
             chosen = make_planner("nonmyopic", scenario, config.replace("bo", **overrides))

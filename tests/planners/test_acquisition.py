@@ -5,6 +5,7 @@ import pytest
 import torch
 from botorch.acquisition import qUpperConfidenceBound
 from botorch.acquisition.penalized import PenalizedAcquisitionFunction
+from botorch.optim import optimize_acqf
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from botorch.sampling import SobolQMCNormalSampler
 from botorch.utils.sampling import draw_sobol_normal_samples
@@ -14,8 +15,10 @@ from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.planners.acquisition import (
     DenseGPyTorchPosterior,
     DiscPenalty,
+    PenalisedQUCB,
     PosteriorModel,
     UCBProblem,
+    _ucb_acquisition,
     optimise_qucb_together,
     optimise_ucb,
     stacked_qucb,
@@ -70,6 +73,76 @@ def test_the_dense_posterior_gives_gpytorchs_qucb_values_and_gradients_to_the_bi
 def test_the_dense_posterior_is_the_one_the_planner_samples(posterior):
     points = torch.tensor([[[10.0, 10.0], [70.0, 60.0]]], dtype=torch.float64)
     assert type(PosteriorModel(posterior).posterior(points)) is DenseGPyTorchPosterior
+
+
+def _botorch_penalised_qucb(model, seed, pending, exclude):
+    acquisition = qUpperConfidenceBound(
+        model, beta=100.0, sampler=SobolQMCNormalSampler(torch.Size([64]), seed=seed),
+        X_pending=pending)
+    if exclude is None:
+        return acquisition
+    return PenalizedAcquisitionFunction(acquisition, DiscPenalty(exclude[:2], exclude[2]), 22.0)
+
+
+_VARIANTS = {"disc": {"exclude": (20.0, 20.0, 15.0)},
+             "disc, pending, closed form": {"exclude": (20.0, 20.0, 15.0), "pending": True,
+                                            "closed_form_gradient": True},
+             "no disc, pending": {"exclude": None, "pending": True}}
+
+
+@pytest.mark.parametrize("shape", [(64, 3, 2), (2, 3, 2), (3, 2), (5, 4, 2)])
+@pytest.mark.parametrize("mean_term", ["none", "signed", "absolute"])
+@pytest.mark.parametrize("variant", list(_VARIANTS))
+def test_the_plain_qucb_is_botorchs_penalised_qucb_to_the_bit(posterior, shape, mean_term,
+                                                              variant):
+    """The planner's decisions, and so every recorded survey, depend on it: the same values
+    and gradients as BoTorch's classes, with a point in the disc and two that coincide."""
+    options = _VARIANTS[variant]
+    generator = torch.Generator().manual_seed(sum(shape))
+    points = torch.rand(*shape, generator=generator, dtype=torch.float64) * 90.0 + 5.0
+    points[..., 0, :] = torch.tensor([22.0, 18.0], dtype=torch.float64)
+    if shape[-2] > 2:
+        points[..., 2, :] = points[..., 1, :]
+    model = PosteriorModel(posterior, mean_term=mean_term,
+                           closed_form_gradient=options.get("closed_form_gradient", False))
+    pending = (torch.tensor([[60.0, 40.0], [61.0, 40.5]], dtype=torch.float64)
+               if options.get("pending") else None)
+    exclude = options["exclude"]
+    ours = PenalisedQUCB(model, 100.0, 64, seed=3, pending=pending, exclude=exclude, weight=22.0)
+    reference = _botorch_penalised_qucb(model, 3, pending, exclude)
+    for _ in range(2):  # the second call reuses the first call's samples, as BoTorch's does
+        results = []
+        for acquisition in (ours, reference):
+            x = points.clone().requires_grad_(True)
+            value = acquisition(x)
+            (gradient,) = torch.autograd.grad(value.sum(), x)
+            results.append((value.detach(), gradient))
+        assert torch.equal(results[0][0], results[1][0])
+        assert torch.equal(results[0][1], results[1][1])
+        assert torch.isfinite(results[0][1]).all()
+
+
+def test_optimising_the_plain_qucb_gives_botorchs_candidates_to_the_bit(posterior):
+    model = PosteriorModel(posterior)
+    box = torch.tensor([[5.0, 5.0], [95.0, 75.0]], dtype=torch.float64)
+    answers = []
+    for acquisition in (PenalisedQUCB(model, 100.0, 64, 4, exclude=(50.0, 40.0, 20.0),
+                                      weight=22.0),
+                        _botorch_penalised_qucb(model, 4, None, (50.0, 40.0, 20.0))):
+        with torch.random.fork_rng():
+            torch.manual_seed(0)
+            answers.append(optimize_acqf(acquisition, bounds=box, q=3, num_restarts=2,
+                                         raw_samples=32, options={"maxiter": 40, "seed": 4}))
+    assert torch.equal(answers[0][0], answers[1][0])
+    assert torch.equal(answers[0][1], answers[1][1])
+
+
+def test_the_planners_qucb_is_the_plain_one_and_its_ucb_botorchs(posterior):
+    for q, pending, expected in ((3, None, PenalisedQUCB), (1, np.array([[60.0, 40.0]]),
+                                 PenalisedQUCB), (1, None, PenalizedAcquisitionFunction)):
+        acquisition = _ucb_acquisition(posterior, 100.0, q, 4, 64, (50.0, 40.0, 20.0), "none",
+                                       pending)
+        assert type(acquisition) is expected
 
 
 class _CountingPosterior:

@@ -6,7 +6,9 @@
 ``qUpperConfidenceBound`` (the paper's Eq. 5, batch of q) rank unsurveyed seabed above surveyed
 seabed. They are optimised with ``optimize_acqf`` over a rectangular region in metres, with a
 disc around the vehicle excluded through BoTorch's ``PenalizedAcquisitionFunction``: a viewpoint
-on top of the vehicle would make the Dubins path a loop.
+on top of the vehicle would make the Dubins path a loop. The penalised qUCB is evaluated by
+:class:`PenalisedQUCB`, the same operations as BoTorch's classes on plain tensors, so the same
+values and gradients to the bit at about four fifths of the time per evaluation.
 """
 
 from __future__ import annotations
@@ -21,14 +23,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from botorch.acquisition import AcquisitionFunction, UpperConfidenceBound, qUpperConfidenceBound
+from botorch.acquisition import AcquisitionFunction, UpperConfidenceBound
 from botorch.acquisition.penalized import PenalizedAcquisitionFunction
 from botorch.models.model import Model
 from botorch.optim import optimize_acqf
 from botorch.optim.batched_lbfgs_b import fmin_l_bfgs_b_batched
 from botorch.optim.initializers import gen_batch_initial_conditions
 from botorch.posteriors.gpytorch import GPyTorchPosterior
-from botorch.sampling import SobolQMCNormalSampler
 from botorch.utils.sampling import draw_sobol_normal_samples
 from gpytorch.distributions import MultivariateNormal
 from linear_operator.utils.cholesky import psd_safe_cholesky
@@ -58,14 +59,28 @@ class DenseGPyTorchPosterior(GPyTorchPosterior):
                                f"{sample_shape=} and {base_samples.shape=}.")
         loc = self.distribution.loc
         root = _covariance_root(self.distribution.covariance_matrix)
-        shape = base_samples.shape[: base_samples.dim() - loc.dim()]
-        # (n, *batch, q) -> (*batch, q, n), as gpytorch's MultivariateNormal.rsample orders it.
-        base = base_samples.reshape(-1, *loc.shape).permute(*range(1, loc.dim() + 1), 0)
-        samples = root @ base + loc.unsqueeze(-1)
-        # Contiguous, as gpytorch returns them: the acquisition's means over the samples then
-        # add in the same order, and so round the same.
-        samples = samples.permute(-1, *range(loc.dim())).contiguous()
-        return samples.view(shape + loc.shape).unsqueeze(-1)
+        return _draws(loc, root, base_samples).unsqueeze(-1)
+
+
+def _draws(loc: torch.Tensor, root: torch.Tensor, base_samples: torch.Tensor) -> torch.Tensor:
+    """``loc + root @ base`` for each base sample, ordered as GPyTorch orders its samples.
+
+    Args:
+        loc: (*batch, q) means.
+        root: (*batch, q, q) roots of the covariances.
+        base_samples: (*sample_shape, *batch, q) standard normal samples.
+
+    Returns:
+        (*sample_shape, *batch, q) samples, contiguous.
+    """
+    shape = base_samples.shape[: base_samples.dim() - loc.dim()]
+    # (n, *batch, q) -> (*batch, q, n), as gpytorch's MultivariateNormal.rsample orders it.
+    base = base_samples.reshape(-1, *loc.shape).permute(*range(1, loc.dim() + 1), 0)
+    samples = root @ base + loc.unsqueeze(-1)
+    # Contiguous, as gpytorch returns them: the acquisition's means over the samples then
+    # add in the same order, and so round the same.
+    samples = samples.permute(-1, *range(loc.dim())).contiguous()
+    return samples.view(shape + loc.shape)
 
 
 def _covariance_root(covariance: torch.Tensor) -> torch.Tensor:
@@ -121,10 +136,15 @@ class PosteriorModel(Model):
 
     def posterior(self, X: torch.Tensor, output_indices=None, observation_noise=False,
                   posterior_transform=None, **kwargs) -> GPyTorchPosterior:
+        return self.posterior_class(MultivariateNormal(*self.joint_normal(X)))
+
+    def joint_normal(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The joint normal that :meth:`posterior` wraps: the mean (..., q) through the mean
+        term and the covariance (..., q, q) with the jitter on its diagonal."""
         mean, cov = self._joint(X)
         mean = ucb_mean_term(mean, self._mean_term)
         eye = torch.eye(cov.shape[-1], dtype=cov.dtype, device=cov.device)
-        return self.posterior_class(MultivariateNormal(mean, cov + self._jitter * eye))
+        return mean, cov + self._jitter * eye
 
 
 def disc_penalty(points: torch.Tensor, centre: torch.Tensor,
@@ -159,6 +179,76 @@ class DiscPenalty(torch.nn.Module):
 
     def forward(self, X: torch.Tensor) -> torch.Tensor:
         return disc_penalty(X, self.centre.to(X), self.radius)
+
+
+class PenalisedQUCB(AcquisitionFunction):
+    """BoTorch's qUCB (Eq. 5) less the disc penalty, computed on plain tensors, to the bit.
+
+    The same operations, in the same order, as ``PenalizedAcquisitionFunction(
+    qUpperConfidenceBound(model, beta, sampler=SobolQMCNormalSampler(mc_samples, seed),
+    X_pending=pending), DiscPenalty(centre, radius), weight)`` with the model's
+    :class:`DenseGPyTorchPosterior`: the same values and gradients to the bit
+    (``tests/planners/test_acquisition.py``), so the same decisions. Why by hand: on the
+    planner's few points the sampler's, the distribution's and the decorators' per-call
+    machinery was about a fifth of an evaluation, and an optimisation makes about 40 of them
+    (``benchmarks/bench_planner.py`` times both).
+
+    Args:
+        model: the map as a BoTorch model.
+        beta: the UCB's beta.
+        mc_samples: Sobol normal samples (BoTorch's ``SobolQMCNormalSampler``).
+        seed: the sampler's seed.
+        pending: (k, 2) points already in the batch (BoTorch's ``X_pending``), or None.
+        exclude: (x, y, radius) of the penalised disc, or None.
+        weight: the penalty's weight.
+    """
+
+    def __init__(self, model: PosteriorModel, beta: float, mc_samples: int, seed: int,
+                 pending: torch.Tensor | None = None,
+                 exclude: tuple[float, float, float] | None = None, weight: float = 0.0
+                 ) -> None:
+        super().__init__(model)
+        self._normal = model.joint_normal
+        self._beta_prime = math.sqrt(beta * math.pi / 2)
+        self._mc_samples = mc_samples
+        self._seed = seed
+        self._pending = pending
+        self._penalty = None if exclude is None else DiscPenalty(exclude[:2], exclude[2])
+        self._weight = weight
+        self._base: torch.Tensor | None = None
+
+    def forward(self, X: torch.Tensor) -> torch.Tensor:
+        """Values (b,) at (b, q, 2) points, m (or (q, 2): one batch, as BoTorch's t-batch
+        transform reads it)."""
+        points = X if X.dim() > 2 else X.unsqueeze(0)
+        if self._pending is not None:
+            pending = self._pending.to(points).expand(*points.shape[:-2], *self._pending.shape)
+            points = torch.cat([points, pending], dim=-2)
+        mean, covariance = self._normal(points)
+        # GPyTorch's MultivariateNormal of a dense covariance holds torch's Cholesky factor of
+        # it and, once BoTorch's sampler has asked for its lazy form, returns the covariance as
+        # that factor times its transpose: the samples' root is taken of that product.
+        scale_tril = torch.linalg.cholesky(covariance)
+        root = _covariance_root(torch.matmul(scale_tril, scale_tril.mT))
+        draws = _draws(mean, root, self._base_samples(mean).expand(
+            self._mc_samples, *mean.shape))
+        average = draws.mean(dim=0)
+        ucb = average + self._beta_prime * (draws - average).abs()
+        value = torch.mean(torch.amax(ucb, dim=-1), dim=(0,))
+        if self._penalty is None:
+            return value
+        return value - self._weight * self._penalty(X)
+
+    def _base_samples(self, mean: torch.Tensor) -> torch.Tensor:
+        """(n, 1, q) Sobol normal samples, as ``SobolQMCNormalSampler`` draws them for q points
+        (a new draw, from the next seed, when q changes)."""
+        q = mean.shape[-1]
+        if self._base is None or self._base.shape[-1] != q:
+            self._base = draw_sobol_normal_samples(
+                d=q, n=self._mc_samples, device=mean.device, dtype=mean.dtype, seed=self._seed
+            ).view(self._mc_samples, 1, q)
+            self._seed += 1
+        return self._base
 
 
 def optimise_ucb(
@@ -231,15 +321,13 @@ def _ucb_acquisition(posterior: MapPosterior, beta: float, q: int, seed: int, mc
     ``mc_samples`` Sobol samples seeded by ``seed``; penalised inside the excluded disc."""
     model = PosteriorModel(posterior, mean_term=mean_term,
                            closed_form_gradient=closed_form_gradient)
-    acquisition: AcquisitionFunction
     has_pending = pending is not None and len(pending) > 0
-    if q == 1 and not has_pending:
-        acquisition = UpperConfidenceBound(model, beta=beta)
-    else:
-        sampler = SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed)
-        acquisition = qUpperConfidenceBound(
-            model, beta=beta, sampler=sampler,
-            X_pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
+    if q > 1 or has_pending:
+        return PenalisedQUCB(
+            model, beta, mc_samples, seed,
+            pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None,
+            exclude=exclude, weight=_penalty_weight(beta))
+    acquisition: AcquisitionFunction = UpperConfidenceBound(model, beta=beta)
     if exclude is not None:
         acquisition = PenalizedAcquisitionFunction(
             acquisition, DiscPenalty(exclude[:2], exclude[2]), _penalty_weight(beta))
