@@ -1,7 +1,8 @@
 """SVGP-UI map benchmark (paper parameters: 250 inducing points, M = 1024).
 
-(a) milliseconds per training step, with uncertain inputs, with GPyTorch's ELBO instead of the
-    map's (the baseline of ``map/elbo.py``), and with deterministic inputs;
+(a) milliseconds per training step, with uncertain inputs (GPyTorch's ELBO, the default), with
+    the map's direct ELBO (``map/elbo.py``, ``[map] training_loss = "direct"``) and with
+    deterministic inputs;
 (b) prediction time for 10^6 points: ours against GPyTorch's own posterior (baseline), same map,
     and in the device's batches against batches of 65,536 (the default before 2026-12-16);
 (c) the whole lawn-mower surveys of sh2007-5ha and sh2007-10ha with the online map, this checkout
@@ -134,8 +135,8 @@ def _part_a(scenario, beams, device: str) -> None:
     threads = f", {torch.get_num_threads()} torch thread(s)" if device == "cpu" else ""
     print(f"(a) training step, M = 1024, 250 inducing points, on {device}{threads} "
           f"(a survey in a campaign has one: OMP_NUM_THREADS=1)")
-    variants = (("uncertain inputs", {}),
-                ("  GPyTorch's ELBO (baseline)", {"training_loss": "gpytorch"}),
+    variants = (("uncertain inputs (the default)", {}),
+                ("  the direct ELBO", {"training_loss": "direct"}),
                 ("deterministic inputs", {"uncertain_inputs": False}))
     maps = [_trained(scenario, beams, MapConfig(device=device, **changes), 20)
             for _, changes in variants]
@@ -148,7 +149,8 @@ def _part_a(scenario, beams, device: str) -> None:
     medians = [statistics.median(spent) for spent in times]
     for (label, _), median in zip(variants, medians, strict=True):
         print(f"    {label:<30} {median:7.2f} ms/step (median of 7 x 40)")
-    print(f"    the map's loss against GPyTorch's ELBO: {medians[0] / medians[1]:.2f}x")
+    print(f"    the direct ELBO (map/elbo.py, [map] training_loss = \"direct\") against "
+          f"GPyTorch's (the default): {medians[1] / medians[0]:.2f}x")
 
 
 def _part_b(scenario, beams, quick: bool, device: str) -> None:
