@@ -9,6 +9,7 @@ from bathyplan.experiments.report import (
     platform_lines,
     reach_efficiency,
     seed_spread,
+    slow_only_after_level,
     spread_table,
     sweep_bound_of,
     targets_table,
@@ -22,7 +23,8 @@ def _row(planner, **values):
            "median_t_r_cpu_s": math.nan, "median_realtime_factor": math.nan,
            "median_onboard_realtime_factor": math.nan, "median_cpu_realtime_factor": math.nan,
            "runs_with_cpu_times": 0,
-           "runs_under_sweep_target": 0, "runs_under_calibration_target": 0,
+           "runs_under_sweep_target": 0, "runs_under_sweep_target_only_after_level": 0,
+           "runs_under_calibration_target": 0,
            "least_within_2sigma": 0.95, "max_rmse_ratio": 1.0}
     return {**row, **values}
 
@@ -80,6 +82,31 @@ def test_least_sweep_rate_finds_the_slowest_window_before_90_percent():
     assert rate == pytest.approx(0.0)
     assert least_sweep_rate({"distance_m": d, "coverage": d / 1000.0}, 10_000.0) == \
         pytest.approx(10.0)
+
+
+def _stalled(stall_from):
+    """1 ha at 10 m^2/m with a 200 m stall from ``stall_from`` m, RMSE 1 m falling by 0.1 m
+    every 100 m to 0.1 m."""
+    d = np.arange(0.0, 1001.0, 50.0)
+    coverage = np.minimum(d / 1000.0, 1.0)
+    coverage[(d > stall_from) & (d <= stall_from + 200)] = stall_from / 1000.0
+    return {"distance_m": d, "coverage": np.maximum.accumulate(coverage),
+            "rmse_m": np.maximum(1.0 - d / 1000.0, 0.1)}
+
+
+def test_a_stall_counts_as_after_the_level_only_when_it_starts_after_the_map_reached_it():
+    area = 10_000.0
+    late = _stalled(500.0)
+    assert least_sweep_rate(late, area) == pytest.approx(0.0)
+    assert slow_only_after_level(late, area, threshold=0.55)  # level reached at 450 m
+    assert not slow_only_after_level(late, area, threshold=0.35)  # reached at 650 m
+    assert not slow_only_after_level(late, area, threshold=0.01)  # never reached
+    no_stall = {**late, "coverage": late["distance_m"] / 1000.0}
+    assert not slow_only_after_level(no_stall, area, threshold=0.55)
+    rows = [_row("lawnmower"), _row("nonmyopic", runs_under_sweep_target=3,
+                                    runs_under_sweep_target_only_after_level=2)]
+    line = next(line for line in targets_table(rows, "s") if "200 m" in line)
+    assert "3 of 10 runs do; in 2 of them only after the map reached the level" in line
 
 
 def test_the_report_counts_runs_per_platform_and_warns_when_they_mix():

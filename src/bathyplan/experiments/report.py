@@ -256,20 +256,45 @@ def _number(value: float, digits: int) -> str:
     return f"{value:.{digits}f}" if np.isfinite(value) else "—"
 
 
+def sweep_rates(metrics: dict[str, np.ndarray], area_m2: float, window: float = 200.0,
+                until: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
+    """New seabed per metre (m^2/m) over each ``window`` m of path that ends before ``until``
+    coverage, from the checkpoints' coverage.
+
+    Returns:
+        (k,) distances where the windows start, m, and (k,) their rates.
+    """
+    d, cov = metrics["distance_m"], metrics["coverage"]
+    starts, rates = [], []
+    for k, start in enumerate(d):
+        end = np.searchsorted(d, start + window - 1e-6)
+        if end >= len(d) or cov[end] >= until:
+            continue
+        starts.append(start)
+        rates.append((cov[end] - cov[k]) * area_m2 / (d[end] - start))
+    return np.asarray(starts, dtype=float), np.asarray(rates, dtype=float)
+
+
 def least_sweep_rate(metrics: dict[str, np.ndarray], area_m2: float, window: float = 200.0,
                      until: float = 0.9) -> float:
     """Least new seabed per metre (m^2/m) over any ``window`` m of path before ``until`` coverage.
 
     From the checkpoints' coverage; NaN when the run never spans a whole window before it.
     """
-    d, cov = metrics["distance_m"], metrics["coverage"]
-    rates = []
-    for k, start in enumerate(d):
-        end = np.searchsorted(d, start + window - 1e-6)
-        if end >= len(d) or cov[end] >= until:
-            continue
-        rates.append((cov[end] - cov[k]) * area_m2 / (d[end] - start))
-    return float(min(rates)) if rates else float("nan")
+    rates = sweep_rates(metrics, area_m2, window, until)[1]
+    return float(rates.min()) if rates.size else float("nan")
+
+
+def slow_only_after_level(metrics: dict[str, np.ndarray], area_m2: float,
+                          threshold: float) -> bool:
+    """Whether a run's every 200 m under :data:`SWEEP_TARGET_M2_PER_M` before 90 % coverage
+    starts after its map first reached ``threshold`` (the lawn-mower's level): the slow
+    stretches then come when what is left to sweep no longer decides the comparison. False
+    for a run without such a stretch."""
+    starts, rates = sweep_rates(metrics, area_m2)
+    slow = starts[rates < SWEEP_TARGET_M2_PER_M]
+    reached = distance_to_finish(metrics, threshold)
+    return bool(slow.size) and bool(np.isfinite(reached)) and bool(slow.min() >= reached)
 
 
 def lawnmower_level(lawnmower: list[dict]) -> float:
@@ -500,6 +525,9 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
         if adaptive and planner not in ("lawnmower", "adaptive"):
             adaptive_length = float(np.mean([r["summary"]["distance_m"] for r in adaptive]))
             saving_adaptive = 1.0 - finish / adaptive_length
+        slow_after_level = (sum(slow_only_after_level(r["metrics"], r["summary"]["area_ha"] * 1e4,
+                                                      threshold) for r in group)
+                            if lawnmower else 0)
         outcomes = Counter(p.get("outcome", "lawnmower") for r in group for p in r["plans"])
         total = sum(outcomes.values())
         rows.append({
@@ -513,6 +541,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
+            "runs_under_sweep_target_only_after_level": slow_after_level,
             **efficiency,
             **spread,
             **_calibration(group),
@@ -650,9 +679,12 @@ def targets_table(rows: list[dict], scenario: str) -> list[str]:
                        "seeds", f"{my['finished_runs']} of {my['seeds']}",
                        my["finished_runs"] >= MYOPIC_REACH_TARGET * my["seeds"]))
     under = sum(r["runs_under_sweep_target"] for r in informative)
+    after = sum(r["runs_under_sweep_target_only_after_level"] for r in informative)
     checks.append((f"no informative run sweeps < {SWEEP_TARGET_M2_PER_M:g} m²/m over 200 m "
                    "before 90 % coverage",
-                   f"{under} of {sum(r['seeds'] for r in informative)} runs do", under == 0))
+                   f"{under} of {sum(r['seeds'] for r in informative)} runs do"
+                   + (f"; in {after} of them only after the map reached the level"
+                      if under else ""), under == 0))
     everyone = [r for r in rows if r["scenario"] == scenario]
     low = sum(r["runs_under_calibration_target"] for r in everyone)
     checks += [
