@@ -10,9 +10,12 @@ import numpy as np
 import pytest
 
 from bathyplan.cli.main import main
+from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
-from bathyplan.experiments.campaign import parse_seeds
+from bathyplan.experiments.campaign import RunSpec, _budgets, parse_seeds
 from bathyplan.experiments.report import FINISH_MARGIN
+from bathyplan.survey.runner import default_budget
+from bathyplan.world.scenarios import load_scenario, seabed_per_seed
 
 TINY = """
 [sonar]
@@ -356,3 +359,17 @@ def test_report_says_where_the_final_error_is_and_recomputes_it_for_older_runs(t
     row = next(line for line in report.splitlines()
                if line.startswith("| lawnmower | 2 |") and "%" in line)
     assert "nan" not in row.lower()
+
+
+def test_each_seed_of_a_procedural_scenario_gets_its_own_lawnmowers_length_as_budget():
+    """A procedural scenario draws a new seabed per seed, and its lawn-mower's length with it:
+    the informative runs of a seed fly that seed's lawn-mower's length, not seed 0's."""
+    config = RunConfig()
+    specs = [RunSpec("canyon", "nonmyopic", seed) for seed in (0, 1)]
+    specs += [RunSpec("sh2007-5ha", "myopic", seed) for seed in (3, 4)]
+    budgets = _budgets(specs, config)
+    canyon = [default_budget(load_scenario("canyon", seed=seed), config) for seed in (0, 1)]
+    assert canyon[0] != canyon[1]
+    assert [budgets["canyon", seed].survey.budget for seed in (0, 1)] == canyon
+    assert seabed_per_seed("canyon") and not seabed_per_seed("sh2007-5ha")
+    assert budgets["sh2007-5ha", 3] is budgets["sh2007-5ha", 4]  # one seabed: loaded once

@@ -43,7 +43,7 @@ from tqdm import tqdm
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
 from bathyplan.registry import available_planners, needs_map, unread_sections
-from bathyplan.world.scenarios import load_scenario
+from bathyplan.world.scenarios import load_scenario, seabed_per_seed
 
 INCOMPLETE = ".incomplete"
 MARKER = ".bathyplan-campaign"
@@ -271,7 +271,7 @@ def run_campaign(
     if backend not in ("local", "ray"):
         raise ConfigError(f"unknown backend {backend!r}; choose local or ray")
     budgets = _budgets(specs, config)
-    jobs = [(spec, run_settings(spec, budgets.get(spec.scenario, config)
+    jobs = [(spec, run_settings(spec, budgets.get((spec.scenario, spec.seed), config)
                                 if needs_map(spec.planner) else config)) for spec in specs]
     conflicts = settings_conflicts(jobs, root) if root.is_dir() else []
     if conflicts and not force:
@@ -337,12 +337,21 @@ def _run_on_pool(jobs, root: Path, workers: int, record, force: bool) -> None:
             raise
 
 
-def _budgets(specs: Sequence[RunSpec], config: RunConfig) -> dict[str, RunConfig]:
+def _budgets(specs: Sequence[RunSpec], config: RunConfig
+             ) -> dict[tuple[str, int], RunConfig]:
+    """The settings of each (scenario, seed) with the budget resolved: the lawn-mower's length
+    on that seed's seabed (a procedural scenario draws a new seabed per seed, and its
+    lawn-mower's length with it; a real one is the same seabed for every seed)."""
     if config.survey.budget is not None:
         return {}
     from bathyplan.survey.runner import default_budget
 
+    seabeds: dict[tuple[str, int | None], RunConfig] = {}
     out = {}
-    for name in sorted({s.scenario for s in specs if needs_map(s.planner)}):
-        out[name] = config.replace("survey", budget=default_budget(load_scenario(name), config))
+    for name, seed in sorted({(s.scenario, s.seed) for s in specs if needs_map(s.planner)}):
+        seabed = (name, seed if seabed_per_seed(name) else None)
+        if seabed not in seabeds:
+            seabeds[seabed] = config.replace(
+                "survey", budget=default_budget(load_scenario(name, seed=seed), config))
+        out[name, seed] = seabeds[seabed]
     return out

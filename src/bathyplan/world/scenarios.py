@@ -92,6 +92,12 @@ def default_start(area: SurveyArea) -> Pose:
     return Pose(float(corner[0]), float(corner[1]), yaw)
 
 
+def seabed_per_seed(name: str) -> bool:
+    """Whether the named scenario draws a new seabed for each seed (a procedural one) rather
+    than flying the same seabed with every seed (a real one)."""
+    return name in NAMED_SCENARIOS and NAMED_SCENARIOS[name].data is None
+
+
 def load_scenario(name: str, seed: int = 0, data_dir: Path | None = None) -> Scenario:
     """Build a named scenario.
 
