@@ -141,11 +141,13 @@ def test_report_numbers_match_a_recomputation_from_the_run_folders(tmp_path):
     lm = [metrics("lawnmower", k) for k in (0, 1)]
     my = [metrics("myopic", k) for k in (0, 1)]
     lm_final = np.mean([m[-1, 3] for m in lm])
-    threshold = lm_final + FINISH_MARGIN * np.mean([m[0, 3] for m in lm])
+    # synthetic draws its seabed per seed: each run meets its own seed's lawn-mower's level.
+    thresholds = [m[-1, 3] + FINISH_MARGIN * m[0, 3] for m in lm]
     assert float(rows["lawnmower"]["final_rmse_m"]) == pytest.approx(lm_final)
     gap = (np.mean([m[-1, 3] for m in my]) - lm_final) / np.mean([m[0, 3] for m in lm])
     assert float(rows["myopic"]["residual_gap"]) == pytest.approx(gap)
-    finishes = [m[np.argmax(m[:, 3] <= threshold), 0] for m in my if (m[:, 3] <= threshold).any()]
+    finishes = [m[np.argmax(m[:, 3] <= level), 0] for m, level in zip(my, thresholds, strict=True)
+                if (m[:, 3] <= level).any()]
     expected = np.mean(finishes) if finishes else float("nan")
     assert float(rows["myopic"]["distance_to_finish_m"]) == pytest.approx(expected, nan_ok=True)
     coverage = np.mean([m[-1, 4] for m in my])

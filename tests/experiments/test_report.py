@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from bathyplan.experiments.report import (
+    distance_to_finish,
+    lawnmower_levels,
     least_sweep_rate,
     mean_interval,
     platform_lines,
@@ -189,3 +191,29 @@ def test_the_final_rmse_is_compared_with_the_lawnmowers_of_the_same_seed():
     line = next(line for line in targets_table([_row("lawnmower"), row], "s") if "saving" in line)
     assert "65.0 %, 95 % interval over seeds [" in line
     assert spread_table([row], "s") == []  # nothing to compare with
+
+
+def test_where_each_seed_draws_its_own_seabed_each_run_meets_its_own_seeds_lawnmower():
+    """Three seabeds, one per seed: the lawn-mower of seed k flies L_k and ends at 0.1 (k + 1) m;
+    the informative run of seed k reaches its own lawn-mower's level at L_k / 2."""
+    lengths = (1000.0, 2000.0, 4000.0)
+
+    def run(seed, rmse_at):
+        distance = np.arange(0.0, 4001.0, 250.0)
+        return {"seed": f"seed{seed:03d}", "summary": {"distance_m": lengths[seed]},
+                "metrics": {"distance_m": distance,
+                            "rmse_m": np.array([rmse_at(d) for d in distance])}}
+
+    lawnmower = [run(k, lambda d, k=k: 1.0 if d < lengths[k] else 0.1 * (k + 1))
+                 for k in range(3)]
+    informative = [run(k, lambda d, k=k: 1.0 if d < lengths[k] / 2 else 0.1 * (k + 1))
+                   for k in range(3)]
+    level, length = lawnmower_levels(lawnmower, per_seed=True)
+    assert level == pytest.approx({"seed000": 0.11, "seed001": 0.21, "seed002": 0.31})
+    assert length == {"seed000": 1000.0, "seed001": 2000.0, "seed002": 4000.0}
+    spread = seed_spread(informative, lawnmower, level, length)
+    assert (spread["saving_ci_low"], spread["saving_ci_high"]) == pytest.approx((0.5, 0.5))
+    # Against the mean of three seabeds' lawn-mowers, seed 2 (0.3 m) would never reach.
+    shared_level, shared_length = lawnmower_levels(lawnmower, per_seed=False)
+    assert shared_level == pytest.approx(0.2 + 0.01) and shared_length == pytest.approx(7000 / 3)
+    assert np.isnan(distance_to_finish(informative[2]["metrics"], shared_level))

@@ -39,6 +39,7 @@ import json
 import sys
 import tomllib
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
@@ -55,6 +56,7 @@ from bathyplan.survey.coverage import SWEEP_BOUND_SHARES
 from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
 from bathyplan.survey.outputs import platform_label, read_plans
 from bathyplan.world.bathymetry import fine_relief_rms
+from bathyplan.world.scenarios import seabed_per_seed
 
 TIMING = (("optimise_q_s", "optimise q candidates"), ("condition_q_s", "condition q maps"),
           ("heading_s", "optimise heading"), ("total_s", "whole iteration t_r"))
@@ -305,6 +307,31 @@ def lawnmower_level(lawnmower: list[dict]) -> float:
     return final + FINISH_MARGIN * rmse0
 
 
+PerRun = float | Mapping[str, float]
+"""A level or a length for every run alike, or each seed's own (keyed by the run's seed)."""
+
+
+def _of(value: PerRun, run: dict) -> float:
+    """``value`` for this run: itself, or its seed's (NaN for a seed without one)."""
+    if isinstance(value, Mapping):
+        return float(value.get(run["seed"], float("nan")))
+    return float(value)
+
+
+def lawnmower_levels(lawnmower: list[dict], per_seed: bool) -> tuple[PerRun, PerRun]:
+    """The level and the length the runs of a scenario are measured against.
+
+    On a seabed every seed shares (a real one), the lawn-mower runs' mean level
+    (:func:`lawnmower_level`) and mean length; where each seed draws its own seabed (a
+    procedural scenario), each seed's own lawn-mower's (the same formula on that one run), so a
+    run is compared with the lawn-mower of its own seabed. Returns (level, length)."""
+    if not per_seed:
+        return (lawnmower_level(lawnmower),
+                float(np.mean([r["summary"]["distance_m"] for r in lawnmower])))
+    return ({r["seed"]: lawnmower_level([r]) for r in lawnmower},
+            {r["seed"]: float(r["summary"]["distance_m"]) for r in lawnmower})
+
+
 def plan_times(plans: list[dict], key: str = "total_s") -> list[float]:
     """``timing[key]`` of the plans that timed it, less the initial plan (no planning)."""
     return [p["timing"][key] for p in plans
@@ -401,7 +428,8 @@ NO_REACH = dict.fromkeys(("coverage_at_level", "least_distance_to_level_m",
 """:func:`reach_efficiency` of a group none of whose runs reach the level."""
 
 
-def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> dict[str, float]:
+def reach_efficiency(group: list[dict], threshold: PerRun, lm_length: PerRun
+                     ) -> dict[str, float]:
     """How the runs that reach the level got there, against the seabed's sweep bound.
 
     Over those runs: the mean coverage at the first checkpoint at the level; the mean least
@@ -409,11 +437,12 @@ def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> d
     :data:`~bathyplan.survey.coverage.SWEEP_BOUND_SHARES`); the swath use, the mean of that
     least distance over the distance the run took; and the saving ceiling, 1 - that least
     distance / the lawn-mower's length: the most any path could save if the map needed the
-    same coverage to reach the level. NaN without reaching runs (or without their bounds)."""
-    coverage, least, use = [], [], []
+    same coverage to reach the level. NaN without reaching runs (or without their bounds).
+    ``threshold`` and ``lm_length``: see :data:`PerRun`."""
+    coverage, least, use, ceiling = [], [], [], []
     for run in group:
         metrics = run["metrics"]
-        k = first_at_level(metrics, threshold)
+        k = first_at_level(metrics, _of(threshold, run))
         if k is None:
             continue
         share = float(metrics["coverage"][k])
@@ -421,15 +450,15 @@ def reach_efficiency(group: list[dict], threshold: float, lm_length: float) -> d
         if run["sweep_bound"] is not None:
             bound = float(np.interp(share, SWEEP_BOUND_SHARES, run["sweep_bound"]))
             least.append(bound)
+            ceiling.append(1.0 - bound / _of(lm_length, run))
             distance = float(metrics["distance_m"][k])
             use.append(bound / distance if distance > 0 else float("nan"))
     if not coverage:
         return dict(NO_REACH)
-    mean_least = float(np.mean(least)) if least else float("nan")
     return {"coverage_at_level": float(np.mean(coverage)),
-            "least_distance_to_level_m": mean_least,
+            "least_distance_to_level_m": float(np.mean(least)) if least else float("nan"),
             "swath_use_to_level": float(np.nanmean(use)) if use else float("nan"),
-            "saving_ceiling": 1.0 - mean_least / lm_length}
+            "saving_ceiling": float(np.mean(ceiling)) if ceiling else float("nan")}
 
 
 CONFIDENCE = 0.95
@@ -463,8 +492,8 @@ def mean_interval(values: list[float] | np.ndarray) -> tuple[float, float]:
     return float(low), float(high)
 
 
-def seed_spread(group: list[dict], lawnmower: list[dict], threshold: float,
-                lm_length: float) -> dict[str, float]:
+def seed_spread(group: list[dict], lawnmower: list[dict], threshold: PerRun,
+                lm_length: PerRun) -> dict[str, float]:
     """How far the group's means could move with other seeds.
 
     - The saving (1 - d_finish / ``lm_length``) over the runs that reach ``threshold``: the
@@ -474,8 +503,8 @@ def seed_spread(group: list[dict], lawnmower: list[dict], threshold: float,
       mean difference and its interval, how many seeds pair and on how many the planner's map
       ends better.
     """
-    savings = [1.0 - d / lm_length for r in group
-               if np.isfinite(d := distance_to_finish(r["metrics"], threshold))]
+    savings = [1.0 - d / _of(lm_length, r) for r in group
+               if np.isfinite(d := distance_to_finish(r["metrics"], _of(threshold, r)))]
     low, high = mean_interval(savings)
     final_lm = {r["seed"]: float(r["metrics"]["rmse_m"][-1]) for r in lawnmower}
     diffs = [float(r["metrics"]["rmse_m"][-1]) - final_lm[r["seed"]] for r in group
@@ -506,14 +535,17 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
         efficiency = dict(NO_REACH)
         spread: dict[str, float] = {**NO_SPREAD, "paired_seeds": 0,
                                     "seeds_better_than_lawnmower": 0}
+        threshold: PerRun = float("nan")
         if lawnmower:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
-            lm_length = float(np.mean([r["summary"]["distance_m"] for r in lawnmower]))
             lm_rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
-            threshold = lawnmower_level(lawnmower)
-            finishes = [distance_to_finish(r["metrics"], threshold) for r in group]
+            threshold, lm_length = lawnmower_levels(lawnmower, seabed_per_seed(scenario))
+            finishes = [distance_to_finish(r["metrics"], _of(threshold, r)) for r in group]
             finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
-            saving = 1.0 - finish / lm_length if planner != "lawnmower" else float("nan")
+            savings = [1.0 - d / _of(lm_length, r) for r, d in zip(group, finishes, strict=True)
+                       if np.isfinite(d)]
+            saving = (float(np.mean(savings)) if savings and planner != "lawnmower"
+                      else float("nan"))
             gap = (np.mean([r["metrics"]["rmse_m"][-1] for r in group]) - lm_final) / lm_rmse0
             efficiency = reach_efficiency(group, threshold, lm_length)
             if planner == "lawnmower":
@@ -526,7 +558,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             adaptive_length = float(np.mean([r["summary"]["distance_m"] for r in adaptive]))
             saving_adaptive = 1.0 - finish / adaptive_length
         slow_after_level = (sum(slow_only_after_level(r["metrics"], r["summary"]["area_ha"] * 1e4,
-                                                      threshold) for r in group)
+                                                      _of(threshold, r)) for r in group)
                             if lawnmower else 0)
         outcomes = Counter(p.get("outcome", "lawnmower") for r in group for p in r["plans"])
         total = sum(outcomes.values())
@@ -537,7 +569,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             "distance_to_finish_m": finish, "saving": saving, "residual_gap": gap,
             "saving_vs_adaptive": saving_adaptive,
             "distance_m": float(np.mean([r["summary"]["distance_m"] for r in group])),
-            "finished_runs": sum(np.isfinite(distance_to_finish(r["metrics"], threshold))
+            "finished_runs": sum(np.isfinite(distance_to_finish(r["metrics"], _of(threshold, r)))
                                  for r in group) if lawnmower else 0,
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
@@ -868,7 +900,9 @@ def write_report(root: Path) -> Path:
     lines += [f"| {p} | {c} | {t} |" for p, c, t in timing_table(runs)]
     lines += ["", f"Distance to finish: the first d with RMSE(d) <= RMSE_LM(final) + "
               f"{FINISH_MARGIN:g} RMSE(0) (mean over the runs that reach it; 'never' if none); "
-              "saving = 1 - d_finish / d_LM; against the adaptive lines (when the campaign has "
+              "saving = 1 - d_finish / d_LM (RMSE_LM, RMSE(0) and d_LM the lawn-mower runs' "
+              "means; on a procedural scenario, whose seeds are different seabeds, each run's "
+              "own seed's lawn-mower); against the adaptive lines (when the campaign has "
               "them) 1 - d_finish / d_adaptive, d_adaptive being the adaptive pattern's length. "
               "Path / straight line and new seabed per metre are "
               "medians over plans; 'least over 200 m' is the worst run's least new seabed per "
