@@ -117,12 +117,17 @@ class _GPyTorchSampled(PosteriorModel):
     posterior_class = GPyTorchPosterior
 
 
-def _botorch_qucb(model, seed: int, centre, radius: float, weight: float):
-    """BoTorch's penalised qUCB on ``model`` (what ``PenalisedQUCB`` computes)."""
-    return PenalizedAcquisitionFunction(
-        qUpperConfidenceBound(model, beta=100.0,
-                              sampler=SobolQMCNormalSampler(torch.Size([64]), seed=seed)),
-        DiscPenalty(centre, radius), weight)
+def _botorch_qucb(model, seed: int, exclude, weight: float, beta: float = 100.0,
+                  mc_samples: int = 64, pending=None):
+    """BoTorch's qUCB on ``model`` less the penalty of the ``exclude`` disc (x, y, radius; None:
+    no penalty): what ``PenalisedQUCB`` computes."""
+    acquisition = qUpperConfidenceBound(
+        model, beta=beta, sampler=SobolQMCNormalSampler(torch.Size([mc_samples]), seed=seed),
+        X_pending=pending)
+    if exclude is None:
+        return acquisition
+    return PenalizedAcquisitionFunction(acquisition, DiscPenalty(exclude[:2], exclude[2]),
+                                        weight)
 
 
 @contextlib.contextmanager
@@ -138,13 +143,9 @@ def _botorch_classes_in_the_planner():
                             closed_form_gradient)
         model = PosteriorModel(posterior, mean_term=mean_term,
                                closed_form_gradient=closed_form_gradient)
-        acquisition = qUpperConfidenceBound(
-            model, beta=beta, sampler=SobolQMCNormalSampler(torch.Size([mc_samples]), seed=seed),
-            X_pending=torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
-        if exclude is None:
-            return acquisition
-        return PenalizedAcquisitionFunction(acquisition, DiscPenalty(exclude[:2], exclude[2]),
-                                            planner_acquisition._penalty_weight(beta))
+        return _botorch_qucb(
+            model, seed, exclude, planner_acquisition._penalty_weight(beta), beta, mc_samples,
+            torch.as_tensor(pending, dtype=torch.float64) if has_pending else None)
 
     planner_acquisition._ucb_acquisition = botorch_acquisition
     try:
@@ -170,10 +171,10 @@ def _acquisition_evaluations(posterior, scenario, evals: int) -> None:
         points[0, 0] = torch.tensor(centre, dtype=torch.float64) + 10.0  # inside the disc
         times, results = {}, {}
         for label, acquisition in (
-                ("GPyTorchPosterior", _botorch_qucb(_GPyTorchSampled(posterior), 1, centre,
-                                                    30.0, 22.0)),
-                ("DenseGPyTorchPosterior", _botorch_qucb(PosteriorModel(posterior), 1, centre,
-                                                         30.0, 22.0)),
+                ("GPyTorchPosterior", _botorch_qucb(_GPyTorchSampled(posterior), 1,
+                                                    (*centre, 30.0), 22.0)),
+                ("DenseGPyTorchPosterior", _botorch_qucb(PosteriorModel(posterior), 1,
+                                                         (*centre, 30.0), 22.0)),
                 ("PenalisedQUCB", PenalisedQUCB(PosteriorModel(posterior), 100.0, 64, 1,
                                                 exclude=(*centre, 30.0), weight=22.0))):
 

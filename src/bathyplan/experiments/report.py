@@ -536,6 +536,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
         spread: dict[str, float] = {**NO_SPREAD, "paired_seeds": 0,
                                     "seeds_better_than_lawnmower": 0}
         threshold: PerRun = float("nan")
+        finishes: list[float] = []
         if lawnmower:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
@@ -569,8 +570,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             "distance_to_finish_m": finish, "saving": saving, "residual_gap": gap,
             "saving_vs_adaptive": saving_adaptive,
             "distance_m": float(np.mean([r["summary"]["distance_m"] for r in group])),
-            "finished_runs": sum(np.isfinite(distance_to_finish(r["metrics"], _of(threshold, r)))
-                                 for r in group) if lawnmower else 0,
+            "finished_runs": int(np.isfinite(finishes).sum()),
             "final_coverage": float(np.mean([r["summary"]["coverage"] for r in group])),
             **_plan_diagnostics(group),
             "runs_under_sweep_target_only_after_level": slow_after_level,
