@@ -344,3 +344,32 @@ def test_an_unknown_frontier_in_batch_value_is_refused():
 def test_the_mc_tolerance_must_be_a_share_below_one(ftol):
     with pytest.raises(ConfigError, match="mc_ftol"):
         BOConfig(mc_ftol=ftol)
+
+
+def test_after_its_edge_a_childs_rollout_leaves_out_what_the_edge_sweeps():
+    """``[bo] rollout_after_edge``: the same children, edges and rewards; a child reached across
+    unseen seabed has a rollout well below the paper's (its edge swept the disc behind it),
+    one reached across surveyed seabed keeps about the paper's, and none gains."""
+    scenario, posterior, beams = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    mid = 0.5 * (x0 + x1)
+    start = bo.Pose(mid + 10.0, y0 + 100.0, 0.0)  # on the edge of the survey, heading east
+    # East, across unseen seabed; west, across the surveyed half; north along the boundary.
+    candidates = np.array([[x1 - 30.0, y0 + 100.0], [x0 + 40.0, y0 + 100.0],
+                           [mid, y0 + 170.0]])
+    expansions = {}
+    for after in (False, True):
+        config = dataclasses.replace(FAST_BO, rollout_after_edge=after, rollout_samples=2000)
+        planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0,
+                                      config, seed=0)
+        swept = SweptCells.for_area(scenario.area, config.coverage_cell)
+        swept.add(beams.field("x"), beams.field("y"))
+        planner._swept_seabed_sigma = bo.swept_seabed_sigma(posterior, swept)
+        node = bo.Node(start, 0, belief=bo.Belief(posterior, swept))
+        expansions[after] = planner._expansion(node, candidates)
+    paper, after = expansions[False], expansions[True]
+    assert [p.yaw for p in paper.poses] == [p.yaw for p in after.poses]
+    assert np.array_equal(paper.rewards, after.rewards)
+    assert np.all(after.rollouts <= paper.rollouts + 1e-12)
+    assert after.rollouts[0] < 0.75 * paper.rollouts[0], (paper.rollouts, after.rollouts)
+    assert after.rollouts[1] > 0.9 * paper.rollouts[1], (paper.rollouts, after.rollouts)

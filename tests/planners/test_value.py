@@ -8,7 +8,15 @@ from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import PosteriorModel
 from bathyplan.planners.settings import MEAN_TERMS, BOConfig
-from bathyplan.planners.value import SwathModel, ValueSettings, path_values
+from bathyplan.planners.swept import SweptCells
+from bathyplan.planners.value import (
+    EdgeCells,
+    SwathModel,
+    ValueSettings,
+    mean_sigma_around,
+    path_values,
+    swept_seabed_sigma,
+)
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import FanSwath
@@ -104,3 +112,72 @@ def test_the_acquisitions_model_applies_the_same_mean_term():
 def test_an_unknown_mean_term_is_refused():
     with pytest.raises(ConfigError, match="mean_term"):
         BOConfig(mean_term="shallow")
+
+
+def test_path_values_name_the_distinct_cells_each_path_sweeps():
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    east = DubinsPath([Pose(x0 + 40.0, y0 + 60.0, 0.0), Pose(x0 + 120.0, y0 + 60.0, 0.0)], 10.0)
+    north = DubinsPath([Pose(x0 + 60.0, y0 + 100.0, math.pi / 2),
+                        Pose(x0 + 60.0, y0 + 150.0, math.pi / 2)], 10.0)
+    settings = ValueSettings(cell=4.0)
+    values = path_values(posterior, [east, north], SwathModel(FanSwath(-1.0, 1.0)), settings,
+                         keep_cells=True)
+    assert path_values(posterior, [east], SwathModel(FanSwath(-1.0, 1.0)), settings).cells is None
+    for k, path in enumerate((east, north)):
+        cells = values.cells[k]
+        assert len(np.unique(cells, axis=0)) == len(cells)  # distinct
+        assert len(cells) * settings.cell**2 == values.swept[k]
+        # Every cell lies on the path's own swath: within its half-width (about the altitude,
+        # 15 m or so on `synthetic`) of the line, and none behind its start or past its end.
+        centres = (cells + 0.5) * settings.cell
+        across = centres[:, 1] - y0 - 60.0 if k == 0 else centres[:, 0] - x0 - 60.0
+        along = centres[:, 0] - x0 - 40.0 if k == 0 else centres[:, 1] - y0 - 100.0
+        assert np.abs(across).max() < 25.0 and np.abs(across).max() > 8.0
+        assert along.min() > -settings.cell and along.max() < path.length + settings.cell
+    second = values.select(np.array([1]))
+    assert np.array_equal(second.cells[0], values.cells[1]) and second.value[0] == values.value[1]
+
+
+def test_a_rollout_counts_the_seabed_its_own_edge_sweeps_as_swept():
+    """``[bo] rollout_after_edge``: on unseen seabed (relative sigma 1), a rollout whose disc
+    the edge covers only to the west of the centre is worth about half the paper's, samples in
+    the edge's cells taking the swept seabed's sigma; cells no edge sweeps change nothing."""
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    centres = np.array([[x0 + 100.0, y0 + 100.0], [x0 + 100.0, y0 + 160.0]])
+    cell = 4.0
+    # The first centre's edge swept everything west of it (a lattice cell is 4 m); the
+    # second's nothing near it.
+    ii, jj = np.meshgrid(np.arange(int(x0 // cell), int(centres[0, 0] // cell)),
+                         np.arange(int((y0 + 70) // cell), int((y0 + 130) // cell)))
+    west = np.column_stack([ii.ravel(), jj.ravel()])
+    far = np.array([[0, 0]])
+    paper = mean_sigma_around(posterior, centres, 15.0, 4000, np.random.default_rng(1))
+    after = mean_sigma_around(posterior, centres, 15.0, 4000, np.random.default_rng(1),
+                              edges=EdgeCells([west, far], cell, 0.1))
+    assert np.all(np.abs(paper - 1.0) < 0.05)
+    assert after[1] == paper[1]
+    assert abs(after[0] - (0.5 + 0.5 * 0.1)) < 0.05, after
+    squared = mean_sigma_around(posterior, centres, 15.0, 4000, np.random.default_rng(1), 2,
+                                edges=EdgeCells([west, far], cell, 0.1))
+    assert abs(squared[0] - (0.5 + 0.5 * 0.01)) < 0.05, squared
+
+
+def test_swept_seabed_sigma_is_the_maps_sigma_where_beams_have_been():
+    scenario = load_scenario("synthetic")
+    x0, y0, x1, y1 = scenario.area.bounds
+    online = scenario_map(scenario, MapConfig(num_inducing=64, minibatch=512), seed=0)
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(x0, 0.5 * (x0 + x1), 20_000), rng.uniform(y0, y1, 20_000)
+    online.add_beams(x, y, scenario.bathymetry.sample(x, y), np.full((len(x), 3), [0.01, 0, 0.01]))
+    online.train(300)
+    posterior = online.snapshot()
+    swept = SweptCells.for_area(scenario.area, 4.0)
+    assert swept_seabed_sigma(posterior, swept) == 0.0  # no beam yet
+    assert swept_seabed_sigma(posterior, None) == 0.0
+    swept.add(x, y)
+    sigma = swept_seabed_sigma(posterior, swept)
+    _, west = posterior.predict_relative(x[:500], y[:500])
+    assert 0.0 < sigma < 0.3
+    assert abs(sigma - np.median(west)) < 0.05

@@ -60,6 +60,7 @@ from bathyplan.planners.settings import BOConfig
 from bathyplan.planners.swept import SweptCells, effective_sigma
 from bathyplan.planners.tree import Expansion, Node, TreeSearch
 from bathyplan.planners.value import (
+    EdgeCells,
     PathValues,
     SwathModel,
     ValueSettings,
@@ -67,6 +68,7 @@ from bathyplan.planners.value import (
     mean_sigma_around,
     path_values,
     swath_points,
+    swept_seabed_sigma,
 )
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.vehicle import DubinsPath, Pose, wrap_angle
@@ -119,6 +121,7 @@ class _BOPlanner:
                                               self._frontier_grid.y.ravel()
                                               ).reshape(self._frontier_grid.x.shape)
         self._beams_seen = 0
+        self._swept_seabed_sigma = 0.0  # the current plan's (``rollout_after_edge``)
         self._log = OptimiserLog()  # the current plan's; the tree's callbacks add to it
 
     def _update_swept(self, context: PlanningContext) -> None:
@@ -151,9 +154,11 @@ class _BOPlanner:
         yaw = _bearing(start, x, y) if heading is None else heading
         return DubinsPath([start, Pose(float(x), float(y), float(yaw))], self.turning_radius)
 
-    def _values(self, belief: Belief, paths: list[DubinsPath]) -> PathValues:
+    def _values(self, belief: Belief, paths: list[DubinsPath],
+                keep_cells: bool = False) -> PathValues:
         return path_values(belief.posterior, paths, self.swath, self.value_settings,
-                           allowed=self.area, margin=self.config.path_margin, swept=belief.swept)
+                           allowed=self.area, margin=self.config.path_margin, swept=belief.swept,
+                           keep_cells=keep_cells)
 
     def _score(self, values: PathValues) -> np.ndarray:
         """Layer-2 objective: value per metre, minus a penalty for leaving the area."""
@@ -261,6 +266,8 @@ class _BOPlanner:
             swept = swept.with_slope_ceiling(posterior, self.config.unswept_sigma == "relief")
             timing["ceiling_s"] = time.perf_counter() - t_start
         belief = Belief(posterior, swept)
+        if self.config.rollout_after_edge:
+            self._swept_seabed_sigma = swept_seabed_sigma(posterior, swept)
         deadline = context.deadline
         start = context.start
         layers: dict[str, str] = {}
@@ -426,33 +433,34 @@ class _BOPlanner:
         c = self.config
         if len(candidates) == 0:
             return Expansion([], np.zeros(0), np.zeros(0))
-        poses, values = self._best_edges(belief, node.pose, candidates)
+        poses, values = self._best_edges(belief, node.pose, candidates, c.rollout_after_edge)
         # Value per metre over the swath width: the mean objective swept, comparable with the
         # rollout (the expected objective around the child).
         rewards = values.per_metre / self._nominal_width(belief.posterior, candidates) \
             - _OUTSIDE_PENALTY * values.outside
         power = 1 if c.objective == "ucb" else 2
+        edges = None if values.cells is None else EdgeCells(values.cells, c.value_cell,
+                                                            self._swept_seabed_sigma)
         rollouts = mean_sigma_around(belief.posterior, candidates, c.rollout_radius,
-                                     c.rollout_samples, self._rng, power, belief.swept)
+                                     c.rollout_samples, self._rng, power, belief.swept, edges)
         if c.objective == "ucb":
             rollouts = math.sqrt(c.beta) * rollouts
         return Expansion(poses, rewards, rollouts)
 
-    def _best_edges(self, belief: Belief, start: Pose, candidates: np.ndarray
-                    ) -> tuple[list[Pose], PathValues]:
-        """Each candidate's edge at the best of ``edge_headings`` arrival headings."""
+    def _best_edges(self, belief: Belief, start: Pose, candidates: np.ndarray,
+                    keep_cells: bool = False) -> tuple[list[Pose], PathValues]:
+        """Each candidate's edge at the best of ``edge_headings`` arrival headings (with the
+        cells each sweeps, if ``keep_cells``)."""
         k = self.config.edge_headings
         paths = []
         for cx, cy in candidates.tolist():
             bearing = _bearing(start, float(cx), float(cy))
             for theta in np.asarray(wrap_angle(bearing + 2 * math.pi * np.arange(k) / k)):
                 paths.append(self._edge(start, float(cx), float(cy), float(theta)))
-        values = self._values(belief, paths)
+        values = self._values(belief, paths, keep_cells)
         score = self._score(values).reshape(len(candidates), k)
         best = np.argmax(score, axis=1) + k * np.arange(len(candidates))
-        chosen = PathValues(values.value[best], values.length[best], values.outside[best],
-                            values.swept[best], None if values.new is None else values.new[best])
-        return [paths[i].end for i in best], chosen
+        return [paths[i].end for i in best], values.select(best)
 
     def _nominal_width(self, posterior: MapPosterior, points: np.ndarray) -> float:
         half = self.swath.half_width(posterior, points[:, 0], points[:, 1])

@@ -69,6 +69,13 @@ class BOConfig:
         edge_headings: arrival headings tried per tree edge (the best one is the edge's value
             and the child's pose).
         rollout_radius, rollout_samples: the rollout's disc radius (m) and sample count.
+        rollout_after_edge: a child's rollout counts the seabed its own edge sweeps as swept
+            (sigma at most that of swept seabed), not at the parent map's sigma: the edge's
+            reward has counted it. Without it (the paper's rollout, the default until a
+            campaign has flown it) a high-sigma place is worth more as the end of a branch than
+            as the next viewpoint, and the tree keeps leaving it for later
+            (:class:`~bathyplan.planners.value.EdgeCells`; docs/design.md, "The rollout after
+            its edge").
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
@@ -112,6 +119,7 @@ class BOConfig:
     edge_headings: int = 4
     rollout_radius: float = 15.0
     rollout_samples: int = 64
+    rollout_after_edge: bool = False
     heading_initial: int = 6
     heading_iterations: int = 6
     heading_beta: float = 4.0

@@ -30,6 +30,7 @@ is worth what unsurveyed seabed is, whatever the map's interpolation across it s
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -122,6 +123,8 @@ class PathValues:
         outside: (n,) share of each path's poses outside the allowed region.
         swept: (n,) distinct seabed swept, m^2.
         new: (n,) of it, seabed no beam has reached yet, m^2 (``None`` without a coverage belief).
+        cells: per path, the (m, 2) lattice indices (``floor(x / cell)``, ``floor(y / cell)``)
+            of the distinct cells it sweeps (``None`` unless asked for).
     """
 
     value: np.ndarray
@@ -129,6 +132,13 @@ class PathValues:
     outside: np.ndarray
     swept: np.ndarray
     new: np.ndarray | None = None
+    cells: list[np.ndarray] | None = None
+
+    def select(self, index: np.ndarray) -> PathValues:
+        """The values of the paths at ``index`` (k,)."""
+        return PathValues(self.value[index], self.length[index], self.outside[index],
+                          self.swept[index], None if self.new is None else self.new[index],
+                          None if self.cells is None else [self.cells[i] for i in index])
 
     @property
     def per_metre(self) -> np.ndarray:
@@ -177,6 +187,7 @@ def path_values(
     allowed: SurveyArea | None = None,
     margin: float = 0.0,
     swept: SweptCells | None = None,
+    keep_cells: bool = False,
 ) -> PathValues:
     """V for each path, vectorised over all paths (one prediction for all their cells).
 
@@ -187,6 +198,7 @@ def path_values(
         settings: objective and sampling.
         allowed: region the path should stay in (the survey area), with ``margin`` m around it.
         swept: the cells beams have reached; the others count as unseen seabed.
+        keep_cells: also return the cells each path sweeps (``PathValues.cells``).
     """
     # Points at most half a cell apart along and across: every cell under the swath is hit
     # whatever the sampling phase, so a second pass over the same seabed finds no new cell.
@@ -244,7 +256,13 @@ def path_values(
         outside = np.zeros(n)
     new_area = None if unseen_share is None else np.bincount(
         path_index, weights=unseen_share[cell_index.ravel()], minlength=n) * area
-    return PathValues(value, length, outside, swept_area.astype(float), new_area)
+    cells = None
+    if keep_cells:
+        # ``code`` is sorted, so each path's cells are one contiguous run of it.
+        bounds = np.searchsorted(path_index, np.arange(n + 1))
+        owned = cell_index.ravel()
+        cells = [unique_cells[owned[a:b]] for a, b in itertools.pairwise(bounds.tolist())]
+    return PathValues(value, length, outside, swept_area.astype(float), new_area, cells)
 
 
 def _variance_reduction(posterior: MapPosterior, path: DubinsPath, swath: SwathModel,
@@ -270,9 +288,57 @@ def _variance_reduction(posterior: MapPosterior, path: DubinsPath, swath: SwathM
     return float(np.clip(before**2 - remaining**2, 0.0, None).sum() * spacing**2)
 
 
+@dataclass(frozen=True)
+class EdgeCells:
+    """The seabed each edge into a rollout's centre sweeps (``[bo] rollout_after_edge``).
+
+    Attributes:
+        cells: per centre, the (m, 2) lattice indices of the cells its edge sweeps
+            (:attr:`PathValues.cells`).
+        cell: the lattice's cell side, m.
+        sigma: the relative sigma a sample in those cells takes at most: that of seabed beams
+            have swept (:func:`swept_seabed_sigma`).
+    """
+
+    cells: Sequence[np.ndarray]
+    cell: float
+    sigma: float
+
+    def covered(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(n, s) booleans: sample ``[k, j]`` lies in a cell centre k's edge sweeps."""
+        ix = np.floor(x / self.cell).astype(np.int64)
+        iy = np.floor(y / self.cell).astype(np.int64)
+        out = np.zeros(x.shape, dtype=bool)
+        for k, cells in enumerate(self.cells):
+            if len(cells):
+                low = np.minimum(cells.min(axis=0), [ix[k].min(), iy[k].min()])
+                span = int(max(cells[:, 1].max(), iy[k].max()) - low[1] + 1)
+                out[k] = np.isin((ix[k] - low[0]) * span + (iy[k] - low[1]),
+                                 (cells[:, 0] - low[0]) * span + (cells[:, 1] - low[1]))
+        return out
+
+
+def swept_seabed_sigma(posterior: MapPosterior, swept: SweptCells | None,
+                       most: int = 256) -> float:
+    """The median relative sigma of the map over cells beams have reached (at most ``most`` of
+    them, evenly strided): what seabed looks like to the map once it has been swept. 0 without
+    a coverage belief or before any beam."""
+    if swept is None:
+        return 0.0
+    beams = swept.mask if swept.outside is None else swept.mask & ~swept.outside
+    rows, cols = np.nonzero(beams)
+    if len(rows) == 0:
+        return 0.0
+    pick = np.linspace(0, len(rows) - 1, min(most, len(rows))).round().astype(np.int64)
+    x = (cols[pick] + swept.i0 + 0.5) * swept.cell
+    y = (rows[pick] + swept.j0 + 0.5) * swept.cell
+    return float(np.median(posterior.predict_relative(x, y)[1]))
+
+
 def mean_sigma_around(
     posterior: MapPosterior, centres: np.ndarray, radius: float, samples: int,
     rng: np.random.Generator, power: int = 1, swept: SweptCells | None = None,
+    edges: EdgeCells | None = None,
 ) -> np.ndarray:
     """Rollout value: E[sigma_rel(X)^power] for X uniform in a disc around each centre.
 
@@ -280,6 +346,11 @@ def mean_sigma_around(
         centres: (n, 2) local points.
         power: 1 for the UCB objective (sigma), 2 for the variance objective.
         swept: the cells beams have reached; the others count as unseen seabed.
+        edges: the seabed each centre's own edge sweeps. A sample there counts as swept
+            seabed (sigma at most ``edges.sigma``): the edge's reward has counted it already,
+            and a rollout that counted it again would make a place worth more as the end of
+            a longer branch than as the next viewpoint (docs/design.md, "The rollout after
+            its edge"). ``None``: the paper's rollout, on the parent's map alone.
 
     Returns:
         (n,) mean relative sigma (or variance).
@@ -290,4 +361,6 @@ def mean_sigma_around(
     y = centres[:, 1:2] + r * np.sin(a)
     _, sigma = posterior.predict_relative(x, y)
     sigma = effective_sigma(swept, x, y, sigma)
+    if edges is not None:
+        sigma = np.where(edges.covered(x, y), np.minimum(sigma, edges.sigma), sigma)
     return (sigma**power).mean(axis=1)
