@@ -16,10 +16,11 @@ from bathyplan.experiments.compare import (
 DISTANCE = np.arange(0.0, 3001.0, 500.0)
 
 
-def _write_run(root, planner, seed, reach_at, final, t_r=1.0, settings="[bo]\nbeta = 100.0\n"):
+def _write_run(root, planner, seed, reach_at, final, t_r=1.0, settings="[bo]\nbeta = 100.0\n",
+               scenario="s"):
     """A run folder as a campaign leaves it: RMSE 1 m until ``reach_at`` (None: never), then
     ``final``; one planned segment timed at ``t_r``."""
-    folder = root / "s" / planner / f"seed{seed:03d}"
+    folder = root / scenario / planner / f"seed{seed:03d}"
     folder.mkdir(parents=True)
     rmse = np.where(DISTANCE >= (math.inf if reach_at is None else reach_at), final, 1.0)
     if reach_at is None:
@@ -71,6 +72,28 @@ def test_two_campaigns_are_compared_seed_by_seed_on_the_base_level(tmp_path):
     assert "`bo.beta: 100.0 -> 10.0`" in text
     assert "| nonmyopic | 4 | 4 / 3 | -500 (3 both) | [-500, -500] |" in text
     assert "| nonmyopic | seed003 | 1,000 / never | 0.1050 / 0.2000 |" in text
+
+
+def test_on_a_procedural_scenario_each_seed_is_judged_by_its_own_lawnmower(tmp_path):
+    """`canyon` draws another seabed per seed: seed 1's lawn-mower ends at 0.5 m, seed 0's at
+    0.1 m. A run of seed 1 at 0.45 m reaches its own level (0.51 m); by the mean level
+    (0.31 m) it would never."""
+    base, other = tmp_path / "base", tmp_path / "other"
+    for root in (base, other):
+        for seed, final in enumerate((0.1, 0.5)):
+            _write_run(root, "lawnmower", seed, 3000.0, final, scenario="canyon")
+    for seed, (reach_at, final) in enumerate(((1000.0, 0.1), (1500.0, 0.45))):
+        _write_run(base, "nonmyopic", seed, reach_at, final, scenario="canyon")
+        _write_run(other, "nonmyopic", seed, reach_at - 500.0, final, scenario="canyon")
+    from bathyplan.experiments.report import load_runs
+
+    threshold = level(load_runs(base, derived=False), "canyon")
+    assert threshold == {"seed000": pytest.approx(0.11), "seed001": pytest.approx(0.51)}
+    text = "\n".join(compare_campaigns(base, other))
+    assert "each seed's own level (BASE's lawn-mower of that seed's seabed: seed000 0.1100 m, " \
+           "seed001 0.5100 m)" in text
+    assert "| nonmyopic | seed001 | 1,500 / 1,000 | 0.4500 / 0.4500 |" in text
+    assert "| nonmyopic | 2 | 2 / 2 | -500 (2 both) |" in text
 
 
 def test_a_setting_one_run_lacks_is_named_absent(tmp_path):

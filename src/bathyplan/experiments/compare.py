@@ -7,7 +7,9 @@ campaigns share, the runs of the same seed are set side by side, and the differe
 minus BASE) get an interval over the seeds (:func:`~bathyplan.experiments.report.mean_interval`).
 
 - The level is BASE's lawn-mower level on that scenario (its mean final RMSE + 1 % of RMSE(0)),
-  or OTHER's where BASE has no lawn-mower: both campaigns are judged by one yardstick.
+  or OTHER's where BASE has no lawn-mower: both campaigns are judged by one yardstick. On a
+  procedural scenario, where each seed is another seabed, each seed's own lawn-mower's level
+  (:func:`~bathyplan.experiments.report.lawnmower_levels`).
 - Per pair: where each run first reaches the level ("never" if not), its final RMSE, its least
   share of cells within 2 sigma and its median planning time t_r.
 - Per planner: how many of the paired seeds reach the level in each; the mean difference of
@@ -37,23 +39,27 @@ import numpy as np
 from bathyplan.errors import DataError
 from bathyplan.experiments.report import (
     CONFIDENCE,
+    PerRun,
     distance_to_finish,
     interval_text,
-    lawnmower_level,
+    lawnmower_levels,
     load_runs,
     mean_interval,
     plan_times,
+    value_for_run,
 )
 from bathyplan.survey.outputs import platform_label
+from bathyplan.world.scenarios import seabed_per_seed
 
 Runs = dict[tuple[str, str], list[dict]]
 
 
-def level(runs: Runs, scenario: str) -> float | None:
-    """The lawn-mower level of ``scenario`` in ``runs``
-    (:func:`~bathyplan.experiments.report.lawnmower_level`); None without lawn-mower runs."""
+def level(runs: Runs, scenario: str) -> PerRun | None:
+    """The lawn-mower level of ``scenario`` in ``runs``: one for every seed, or each seed's on a
+    procedural scenario (:func:`~bathyplan.experiments.report.lawnmower_levels`); None without
+    lawn-mower runs."""
     lawnmower = runs.get((scenario, "lawnmower"))
-    return lawnmower_level(lawnmower) if lawnmower else None
+    return lawnmower_levels(lawnmower, seabed_per_seed(scenario))[0] if lawnmower else None
 
 
 def _median_t_r(run: dict) -> float:
@@ -66,10 +72,11 @@ def _least_within_2sigma(run: dict) -> float:
     return float(np.min(within)) if within is not None and len(within) else math.nan
 
 
-def paired_rows(base: list[dict], other: list[dict], threshold: float | None
+def paired_rows(base: list[dict], other: list[dict], threshold: PerRun | None
                 ) -> list[dict[str, Any]]:
     """One row per seed in both groups (sorted by seed): reach distance (NaN if never or
-    without a level), final RMSE, least share within 2 sigma and median t_r of each side."""
+    without a level, or without that seed's level), final RMSE, least share within 2 sigma and
+    median t_r of each side."""
     by_seed = {r["seed"]: r for r in other}
     rows = []
     for run in sorted(base, key=lambda r: r["seed"]):
@@ -78,7 +85,8 @@ def paired_rows(base: list[dict], other: list[dict], threshold: float | None
             continue
         row: dict[str, Any] = {"seed": run["seed"]}
         for side, r in (("base", run), ("other", twin)):
-            row[f"{side}_reach_m"] = (distance_to_finish(r["metrics"], threshold)
+            row[f"{side}_reach_m"] = (distance_to_finish(r["metrics"],
+                                                         value_for_run(threshold, r))
                                       if threshold is not None else math.nan)
             row[f"{side}_final_m"] = float(r["metrics"]["rmse_m"][-1])
             row[f"{side}_within_2sigma"] = _least_within_2sigma(r)
@@ -153,7 +161,7 @@ def _figure(value: float, style: str) -> str:
     return f"{value:{style}}" if np.isfinite(value) else "—"
 
 
-def _levels(base: Runs, other: Runs, scenario: str) -> tuple[float | None, str]:
+def _levels(base: Runs, other: Runs, scenario: str) -> tuple[PerRun | None, str]:
     """The scenario's level and whose lawn-mower set it (BASE's, else OTHER's)."""
     threshold = level(base, scenario)
     if threshold is not None:
@@ -250,8 +258,14 @@ def compare_campaigns(base_dir: Path, other_dir: Path, figure: Path | None = Non
         lines += [f"![Seed by seed]({figure.name})", ""]
     for scenario in sorted({s for s, _ in shared}):
         threshold, source = _levels(base, other, scenario)
-        where = (f"level {threshold:.4f} m ({source}'s lawn-mower)" if threshold is not None
-                 else "no lawn-mower in either: no reach")
+        if threshold is None:
+            where = "no lawn-mower in either: no reach"
+        elif isinstance(threshold, float):
+            where = f"level {threshold:.4f} m ({source}'s lawn-mower)"
+        else:
+            where = (f"each seed's own level ({source}'s lawn-mower of that seed's seabed: "
+                     + ", ".join(f"{seed} {v:.4f} m" for seed, v in sorted(threshold.items()))
+                     + ")")
         lines += [f"## {scenario}: {where}", "",
                   "| planner | pairs | reach, BASE / OTHER | reach difference (m) | its interval "
                   "(m) | final RMSE difference (m) | its interval (m) | median t_r, BASE / "

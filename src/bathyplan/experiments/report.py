@@ -311,7 +311,7 @@ PerRun = float | Mapping[str, float]
 """A level or a length for every run alike, or each seed's own (keyed by the run's seed)."""
 
 
-def _of(value: PerRun, run: dict) -> float:
+def value_for_run(value: PerRun, run: dict) -> float:
     """``value`` for this run: itself, or its seed's (NaN for a seed without one)."""
     if isinstance(value, Mapping):
         return float(value.get(run["seed"], float("nan")))
@@ -442,7 +442,7 @@ def reach_efficiency(group: list[dict], threshold: PerRun, lm_length: PerRun
     coverage, least, use, ceiling = [], [], [], []
     for run in group:
         metrics = run["metrics"]
-        k = first_at_level(metrics, _of(threshold, run))
+        k = first_at_level(metrics, value_for_run(threshold, run))
         if k is None:
             continue
         share = float(metrics["coverage"][k])
@@ -450,7 +450,7 @@ def reach_efficiency(group: list[dict], threshold: PerRun, lm_length: PerRun
         if run["sweep_bound"] is not None:
             bound = float(np.interp(share, SWEEP_BOUND_SHARES, run["sweep_bound"]))
             least.append(bound)
-            ceiling.append(1.0 - bound / _of(lm_length, run))
+            ceiling.append(1.0 - bound / value_for_run(lm_length, run))
             distance = float(metrics["distance_m"][k])
             use.append(bound / distance if distance > 0 else float("nan"))
     if not coverage:
@@ -503,8 +503,8 @@ def seed_spread(group: list[dict], lawnmower: list[dict], threshold: PerRun,
       mean difference and its interval, how many seeds pair and on how many the planner's map
       ends better.
     """
-    savings = [1.0 - d / _of(lm_length, r) for r in group
-               if np.isfinite(d := distance_to_finish(r["metrics"], _of(threshold, r)))]
+    savings = [1.0 - d / value_for_run(lm_length, r) for r in group
+               if np.isfinite(d := distance_to_finish(r["metrics"], value_for_run(threshold, r)))]
     low, high = mean_interval(savings)
     final_lm = {r["seed"]: float(r["metrics"]["rmse_m"][-1]) for r in lawnmower}
     diffs = [float(r["metrics"]["rmse_m"][-1]) - final_lm[r["seed"]] for r in group
@@ -541,9 +541,9 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             lm_final = float(np.mean([r["metrics"]["rmse_m"][-1] for r in lawnmower]))
             lm_rmse0 = float(np.mean([r["metrics"]["rmse_m"][0] for r in lawnmower]))
             threshold, lm_length = lawnmower_levels(lawnmower, seabed_per_seed(scenario))
-            finishes = [distance_to_finish(r["metrics"], _of(threshold, r)) for r in group]
+            finishes = [distance_to_finish(r["metrics"], value_for_run(threshold, r)) for r in group]
             finish = float(np.nanmean(finishes)) if np.isfinite(finishes).any() else float("nan")
-            savings = [1.0 - d / _of(lm_length, r) for r, d in zip(group, finishes, strict=True)
+            savings = [1.0 - d / value_for_run(lm_length, r) for r, d in zip(group, finishes, strict=True)
                        if np.isfinite(d)]
             saving = (float(np.mean(savings)) if savings and planner != "lawnmower"
                       else float("nan"))
@@ -559,7 +559,7 @@ def summarise(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             adaptive_length = float(np.mean([r["summary"]["distance_m"] for r in adaptive]))
             saving_adaptive = 1.0 - finish / adaptive_length
         slow_after_level = (sum(slow_only_after_level(r["metrics"], r["summary"]["area_ha"] * 1e4,
-                                                      _of(threshold, r)) for r in group)
+                                                      value_for_run(threshold, r)) for r in group)
                             if lawnmower else 0)
         outcomes = Counter(p.get("outcome", "lawnmower") for r in group for p in r["plans"])
         total = sum(outcomes.values())
