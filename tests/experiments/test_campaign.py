@@ -241,10 +241,14 @@ def test_report_gives_the_seabeds_fine_relief_beside_the_lawnmowers_final_rmse(t
     argv[argv.index("lawnmower,myopic")] = "lawnmower"
     assert main(argv) == 0
     assert main(["report", str(out)]) == 0
-    world, _ = load_run_scenario(out / "synthetic/lawnmower/seed000")
-    relief = fine_relief_rms(world.bathymetry, world.area.cell_mask(world.bathymetry))
+    # `synthetic` draws another seabed per seed: the relief is the mean over the two.
+    seabeds = [load_run_scenario(out / f"synthetic/lawnmower/seed{k:03d}")[0] for k in (0, 1)]
+    reliefs = [fine_relief_rms(w.bathymetry, w.area.cell_mask(w.bathymetry)) for w in seabeds]
+    assert reliefs[0] != reliefs[1]
+    relief = {s: np.mean([r[s] for r in reliefs]) for s in reliefs[0]}
     line = next(line for line in (out / "report.md").read_text().splitlines()
                 if line.startswith("Seabed relief finer than"))
+    assert "the mean over the 2 seeds' seabeds" in line
     assert " / ".join(f"{v:.3f}" for v in relief.values()) in line
     assert list(relief.values()) == sorted(relief.values())  # coarser scales hold more relief
     finals = [json.loads((out / f"synthetic/lawnmower/seed{k:03d}/summary.json").read_text())

@@ -194,24 +194,36 @@ def error_band_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> 
 def fine_relief_lines(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
     """Markdown: the scenario's seabed relief finer than :data:`FINE_RELIEF_SCALES_M`, over its
     area (:func:`~bathyplan.world.bathymetry.fine_relief_rms`), beside the lawn-mower's final
-    RMSE; nothing (and a line on stderr) when the run's bathymetry cannot be read."""
+    RMSE; on a procedural scenario the mean over the seeds' seabeds (one per seed). Nothing
+    (and a line on stderr) when a run's bathymetry cannot be read."""
     from bathyplan.survey.evaluate import load_run_scenario
 
     group = next(g for (name, _), g in sorted(runs.items()) if name == scenario)
-    try:
-        world, _ = load_run_scenario(group[0]["folder"])
-    except DataError as exc:
-        print(f"bathyplan: {scenario}: no fine relief ({exc})", file=sys.stderr)
-        return []
-    relief = fine_relief_rms(world.bathymetry, world.area.cell_mask(world.bathymetry))
+    folders = [group[0]["folder"]]
+    if seabed_per_seed(scenario):
+        first_of_seed = {}
+        for _, g in sorted(runs.items()):
+            for run in g:
+                first_of_seed.setdefault(run["seed"], run["folder"])
+        folders = [first_of_seed[seed] for seed in sorted(first_of_seed)]
+    reliefs = []
+    for folder in folders:
+        try:
+            world, _ = load_run_scenario(folder)
+        except DataError as exc:
+            print(f"bathyplan: {scenario}: no fine relief ({exc})", file=sys.stderr)
+            return []
+        reliefs.append(fine_relief_rms(world.bathymetry, world.area.cell_mask(world.bathymetry)))
+    relief = {scale: float(np.mean([r[scale] for r in reliefs])) for scale in reliefs[0]}
+    over = (f"; the mean over the {len(reliefs)} seeds' seabeds" if len(reliefs) > 1 else "")
     lawnmower = runs.get((scenario, "lawnmower"))
     beside = (f"; the lawn-mower's mean final RMSE here is "
               f"{np.mean([r['summary']['rmse_final_m'] for r in lawnmower]):.3f} m"
               if lawnmower else "")
     return [f"Seabed relief finer than {' / '.join(f'{s:g}' for s in relief)} m (the depth "
-            f"minus its Gaussian smoothing of that standard deviation, RMS over the area): "
-            f"{' / '.join(f'{v:.3f}' for v in relief.values())} m{beside}. That is about the "
-            "error of a map that smooths the seabed at that scale, on any path.", ""]
+            f"minus its Gaussian smoothing of that standard deviation, RMS over the area"
+            f"{over}): {' / '.join(f'{v:.3f}' for v in relief.values())} m{beside}. That is "
+            "about the error of a map that smooths the seabed at that scale, on any path.", ""]
 
 
 def _read_json(path: Path) -> dict:
