@@ -215,12 +215,23 @@ def _half_surveyed_posterior():
 @pytest.mark.parametrize("objective", ["ucb", "variance"])
 @pytest.mark.parametrize("planner_type", [bo.MyopicPlanner, bo.NonMyopicPlanner])
 def test_the_root_heads_for_the_unsurveyed_half(planner_type, objective, unswept_sigma):
+    _heads_for_the_unsurveyed_half(planner_type, objective=objective, unswept_sigma=unswept_sigma)
+
+
+@pytest.mark.parametrize("change", [{"rollout_after_edge": True},
+                                    {"value_outside_area": False}])
+@pytest.mark.parametrize("objective", ["ucb", "variance"])
+def test_the_root_heads_for_the_unsurveyed_half_with_the_settings_on_trial(objective, change):
+    _heads_for_the_unsurveyed_half(bo.NonMyopicPlanner, objective=objective, **change)
+
+
+def _heads_for_the_unsurveyed_half(planner_type, **settings):
     scenario, posterior, beams = _half_surveyed_posterior()
     x0, y0, x1, _ = scenario.area.bounds
     mid = 0.5 * (x0 + x1)
     _, sigma = posterior.predict_relative(np.array([x0 + 30, x1 - 30]), np.array([y0 + 100] * 2))
     assert sigma[0] < 0.3 < 0.9 < sigma[1]  # the set-up: surveyed west, unseen east
-    config = dataclasses.replace(FAST_BO, objective=objective, unswept_sigma=unswept_sigma)
+    config = dataclasses.replace(FAST_BO, **settings)
     planner = planner_type(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0, config, seed=0)
     start = bo.Pose(mid - 40.0, y0 + 100.0, math.pi / 2)  # in the surveyed half, heading north
     context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,

@@ -181,3 +181,36 @@ def test_swept_seabed_sigma_is_the_maps_sigma_where_beams_have_been():
     _, west = posterior.predict_relative(x[:500], y[:500])
     assert 0.0 < sigma < 0.3
     assert abs(sigma - np.median(west)) < 0.05
+
+
+@pytest.mark.parametrize("objective", ["ucb", "variance"])
+def test_seabed_outside_the_area_can_be_made_worth_nothing(objective):
+    """``value_outside_area = False``: a path along the area's western edge, half its swath
+    outside, is worth less than when the outside counts (under UCB, which counts the swath's
+    cells, about half; the variance objective's reduction outside is smaller to begin with,
+    the map's inducing points staying near the area); a path well inside is worth the same."""
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    edge = DubinsPath([Pose(x0, y0 + 60.0, math.pi / 2), Pose(x0, y0 + 140.0, math.pi / 2)], 10.0)
+    inner = DubinsPath([Pose(x0 + 100.0, y0 + 60.0, math.pi / 2),
+                        Pose(x0 + 100.0, y0 + 140.0, math.pi / 2)], 10.0)
+    swath = SwathModel(FanSwath(-1.0, 1.0))
+    values = {}
+    for counted in (True, False):
+        settings = ValueSettings(objective=objective, value_outside_area=counted)
+        values[counted] = path_values(posterior, [edge, inner], swath, settings,
+                                      allowed=scenario.area).value
+    assert values[False][1] == pytest.approx(values[True][1], rel=1e-9)
+    low, high = (0.4, 0.6) if objective == "ucb" else (0.4, 0.9)
+    assert low < values[False][0] / values[True][0] < high, values
+
+
+def test_a_rollout_disc_outside_the_area_is_worth_nothing_where_asked():
+    scenario, posterior = _prior_posterior()
+    x0, y0, _x1, _y1 = scenario.area.bounds
+    centres = np.array([[x0, y0], [x0 + 100.0, y0 + 100.0]])  # a corner; well inside
+    counted = mean_sigma_around(posterior, centres, 15.0, 4000, np.random.default_rng(2))
+    inside = mean_sigma_around(posterior, centres, 15.0, 4000, np.random.default_rng(2),
+                               area=scenario.area)
+    assert inside[1] == counted[1]
+    assert abs(inside[0] / counted[0] - 0.25) < 0.03  # a quarter of the disc is in the area

@@ -107,7 +107,8 @@ class _BOPlanner:
         self.exclusion_radius = c.exclusion_turning_radii * turning_radius
         self.value_settings = ValueSettings(c.objective, c.beta, c.value_step, c.value_across,
                                             c.value_cell, c.fantasy_step, c.fantasy_across,
-                                            c.unswept_prior_mean, c.mean_term)
+                                            c.unswept_prior_mean, c.mean_term,
+                                            c.value_outside_area)
         x0, y0, x1, y1 = area.bounds
         m = c.border_margin
         self._region = (x0 + m, y0 + m, x1 - m, y1 - m) if x1 - x0 > 2 * m and y1 - y0 > 2 * m \
@@ -442,7 +443,8 @@ class _BOPlanner:
         edges = None if values.cells is None else EdgeCells(values.cells, c.value_cell,
                                                             self._swept_seabed_sigma)
         rollouts = mean_sigma_around(belief.posterior, candidates, c.rollout_radius,
-                                     c.rollout_samples, self._rng, power, belief.swept, edges)
+                                     c.rollout_samples, self._rng, power, belief.swept, edges,
+                                     None if c.value_outside_area else self.area)
         if c.objective == "ucb":
             rollouts = math.sqrt(c.beta) * rollouts
         return Expansion(poses, rewards, rollouts)

@@ -62,6 +62,13 @@ class BOConfig:
             whole multiple of it. A cell counts as reached when one beam falls in it, so it
             should be wider than the sonar's across-track beam spacing (docs/design.md,
             "Planners").
+        value_outside_area: seabed outside the survey area that a swath or a rollout disc
+            reaches is valued like seabed inside, by the map's sigma there (the default, the
+            behaviour every campaign so far flew); False: it is worth nothing, in the path
+            value, the variance objective and the rollout. Outside the area no beam is wanted,
+            and the map's sigma there is the prior's as soon as the beams are a lengthscale
+            away, so with True an edge along the area's boundary is valued for seabed no one
+            asked for (docs/design.md, "Seabed outside the area").
         border_margin: the search region is the survey area shrunk by this, m.
         path_margin: a path leaving the area by more than this is penalised, m.
         exclusion_turning_radii: viewpoints closer than this many turning radii to a node's pose
@@ -113,6 +120,7 @@ class BOConfig:
     unswept_prior_mean: bool = True
     mean_term: str = "none"
     coverage_cell: float = 4.0
+    value_outside_area: bool = True
     border_margin: float = 10.0
     path_margin: float = 20.0
     exclusion_turning_radii: float = 3.0

@@ -86,6 +86,9 @@ class ValueSettings:
             prior's (0) in proportion to the share of it no beam has reached.
         mean_term: the UCB's mean term, one of
             :data:`~bathyplan.planners.settings.MEAN_TERMS`.
+        value_outside_area: seabed outside the survey area (``allowed``) is valued like seabed
+            inside, by the map's sigma there; False: it is worth nothing
+            (``[bo] value_outside_area``).
     """
 
     objective: str = "ucb"
@@ -97,6 +100,16 @@ class ValueSettings:
     fantasy_across: int = 8
     unswept_prior_mean: bool = True
     mean_term: str = "none"
+    value_outside_area: bool = True
+
+
+def inside_share(area: SurveyArea | None, x: np.ndarray, y: np.ndarray) -> np.ndarray | float:
+    """1.0 at points inside ``area``, 0.0 outside (the shape of ``x``); 1.0 without an area."""
+    if area is None:
+        return 1.0
+    x = np.asarray(x, dtype=np.float64)
+    return area.contains(x.ravel(), np.asarray(y, dtype=np.float64).ravel()
+                         ).reshape(x.shape).astype(np.float64)
 
 
 ArrayT = TypeVar("ArrayT", np.ndarray, "torch.Tensor")
@@ -237,11 +250,15 @@ def path_values(
             sigma = raised_sigma(sigma, unseen_share, ceiling)
             if settings.unswept_prior_mean:
                 anomaly = anomaly * (1.0 - unseen_share)
-        per_cell = (anomaly + np.sqrt(settings.beta) * sigma)[cell_index.ravel()]
+        objective = anomaly + np.sqrt(settings.beta) * sigma
+        if not settings.value_outside_area:
+            objective = objective * inside_share(allowed, centres[:, 0], centres[:, 1])
+        per_cell = objective[cell_index.ravel()]
         value = np.bincount(path_index, weights=per_cell * area, minlength=n)
     elif settings.objective == "variance":
-        value = np.array([_variance_reduction(posterior, path, swath, settings, swept)
-                          for path in paths])
+        outside_worth = None if settings.value_outside_area else allowed
+        value = np.array([_variance_reduction(posterior, path, swath, settings, swept,
+                                              outside_worth) for path in paths])
     else:
         raise ValueError(f"unknown objective {settings.objective!r}; expected one of {OBJECTIVES}")
     swept_area = np.bincount(path_index, minlength=n) * area
@@ -266,10 +283,12 @@ def path_values(
 
 
 def _variance_reduction(posterior: MapPosterior, path: DubinsPath, swath: SwathModel,
-                        settings: ValueSettings, swept: SweptCells | None = None) -> float:
+                        settings: ValueSettings, swept: SweptCells | None = None,
+                        area: SurveyArea | None = None) -> float:
     """Integrated reduction of sigma_rel^2 (m^2) when the path's swath is observed: over a grid of
-    ``2 x cell`` metres covering the swath grown by one lengthscale. With ``swept``, a cell no
-    beam has reached keeps sigma 1 until the path's own swath reaches it."""
+    ``2 x cell`` metres covering the swath grown by one lengthscale (with ``area``, only the
+    grid cells inside it). With ``swept``, a cell no beam has reached keeps sigma 1 until the
+    path's own swath reaches it."""
     observed = swath_points(posterior, path, swath, settings.fantasy_step, settings.fantasy_across)
     after = posterior.condition(observed[:, 0], observed[:, 1], np.zeros(len(observed)))
     reach = posterior.lengthscale * posterior.scale
@@ -285,7 +304,8 @@ def _variance_reduction(posterior: MapPosterior, path: DubinsPath, swath: SwathM
         cover = covered_points(posterior, path, swath, swept.cell)
         remaining = swept.with_points(cover[:, 0], cover[:, 1]).effective_sigma(
             xx, yy, remaining, spacing)
-    return float(np.clip(before**2 - remaining**2, 0.0, None).sum() * spacing**2)
+    reduction = np.clip(before**2 - remaining**2, 0.0, None) * inside_share(area, xx, yy)
+    return float(reduction.sum() * spacing**2)
 
 
 @dataclass(frozen=True)
@@ -338,7 +358,7 @@ def swept_seabed_sigma(posterior: MapPosterior, swept: SweptCells | None,
 def mean_sigma_around(
     posterior: MapPosterior, centres: np.ndarray, radius: float, samples: int,
     rng: np.random.Generator, power: int = 1, swept: SweptCells | None = None,
-    edges: EdgeCells | None = None,
+    edges: EdgeCells | None = None, area: SurveyArea | None = None,
 ) -> np.ndarray:
     """Rollout value: E[sigma_rel(X)^power] for X uniform in a disc around each centre.
 
@@ -351,6 +371,8 @@ def mean_sigma_around(
             and a rollout that counted it again would make a place worth more as the end of
             a longer branch than as the next viewpoint (docs/design.md, "The rollout after
             its edge"). ``None``: the paper's rollout, on the parent's map alone.
+        area: samples outside it are worth nothing (``[bo] value_outside_area = false``);
+            ``None``: every sample counts.
 
     Returns:
         (n,) mean relative sigma (or variance).
@@ -363,4 +385,4 @@ def mean_sigma_around(
     sigma = effective_sigma(swept, x, y, sigma)
     if edges is not None:
         sigma = np.where(edges.covered(x, y), np.minimum(sigma, edges.sigma), sigma)
-    return (sigma**power).mean(axis=1)
+    return (sigma**power * inside_share(area, x, y)).mean(axis=1)
