@@ -201,7 +201,7 @@ def fine_relief_lines(runs: dict[tuple[str, str], list[dict]], scenario: str) ->
     group = next(g for (name, _), g in sorted(runs.items()) if name == scenario)
     folders = [group[0]["folder"]]
     if seabed_per_seed(scenario):
-        first_of_seed = {}
+        first_of_seed: dict[str, Path] = {}
         for _, g in sorted(runs.items()):
             for run in g:
                 first_of_seed.setdefault(run["seed"], run["folder"])

@@ -273,13 +273,13 @@ def path_values(
         outside = np.zeros(n)
     new_area = None if unseen_share is None else np.bincount(
         path_index, weights=unseen_share[cell_index.ravel()], minlength=n) * area
-    cells = None
+    path_cells = None
     if keep_cells:
         # ``code`` is sorted, so each path's cells are one contiguous run of it.
         bounds = np.searchsorted(path_index, np.arange(n + 1))
         owned = cell_index.ravel()
-        cells = [unique_cells[owned[a:b]] for a, b in itertools.pairwise(bounds.tolist())]
-    return PathValues(value, length, outside, swept_area.astype(float), new_area, cells)
+        path_cells = [unique_cells[owned[a:b]] for a, b in itertools.pairwise(bounds.tolist())]
+    return PathValues(value, length, outside, swept_area.astype(float), new_area, path_cells)
 
 
 def _variance_reduction(posterior: MapPosterior, path: DubinsPath, swath: SwathModel,
