@@ -68,7 +68,8 @@ class BOConfig:
             value, the variance objective and the rollout. Outside the area no beam is wanted,
             and the map's sigma there is the prior's as soon as the beams are a lengthscale
             away, so with True an edge along the area's boundary is valued for seabed no one
-            asked for (docs/design.md, "Seabed outside the area").
+            asked for. False is worse all the same (campaign-v16p): the planners then leave
+            the area's edge strip (docs/design.md, "Seabed outside the area").
         border_margin: the search region is the survey area shrunk by this, m.
         path_margin: a path leaving the area by more than this is penalised, m.
         exclusion_turning_radii: viewpoints closer than this many turning radii to a node's pose
@@ -78,11 +79,11 @@ class BOConfig:
         rollout_radius, rollout_samples: the rollout's disc radius (m) and sample count.
         rollout_after_edge: a child's rollout counts the seabed its own edge sweeps as swept
             (sigma at most that of swept seabed), not at the parent map's sigma: the edge's
-            reward has counted it. Without it (the paper's rollout, the default until a
-            campaign has flown it) a high-sigma place is worth more as the end of a branch than
-            as the next viewpoint, and the tree keeps leaving it for later
-            (:class:`~bathyplan.planners.value.EdgeCells`; docs/design.md, "The rollout after
-            its edge").
+            reward has counted it. Without it (the paper's rollout, the default) a high-sigma
+            place is worth more as the end of a branch than as the next viewpoint, and the
+            tree can keep leaving it for later. campaign-v15p did not show it as good as the
+            default (:class:`~bathyplan.planners.value.EdgeCells`; docs/design.md, "The
+            rollout after its edge").
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
