@@ -13,6 +13,7 @@ outside the area worth nothing. The share of the value that came from outside is
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -38,8 +39,7 @@ def outside_shares(run: Path) -> list[tuple[float, float]]:
         bx, by = beams["x"], beams["y"]
     metrics = read_metrics(run / "metrics.csv")
     checkpoints = checkpoint_files(run)
-    inside_only = planner.value_settings.__class__(
-        **{**planner.value_settings.__dict__, "value_outside_area": False})
+    inside_only = dataclasses.replace(planner.value_settings, value_outside_area=False)
     shares = []
     for line in (run / "plans.jsonl").read_text().splitlines()[1:]:
         plan = json.loads(line)
