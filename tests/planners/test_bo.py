@@ -384,3 +384,53 @@ def test_after_its_edge_a_childs_rollout_leaves_out_what_the_edge_sweeps():
     assert np.all(after.rollouts <= paper.rollouts + 1e-12)
     assert after.rollouts[0] < 0.75 * paper.rollouts[0], (paper.rollouts, after.rollouts)
     assert after.rollouts[1] > 0.9 * paper.rollouts[1], (paper.rollouts, after.rollouts)
+
+
+def _endgame_plan(planner, scenario, posterior, beams, start, remaining):
+    context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,
+                              remaining_budget=remaining, map=posterior, beams=beams)
+    return planner.plan(context).record
+
+
+def test_the_endgame_flies_to_the_gap_once_the_budget_comes_into_view():
+    """West half surveyed: the east half is one gap. With the budget far off the planner plans
+    as usual; once the tour to the gap (times the margin) is the budget, it flies to the gap."""
+    scenario, posterior, beams = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    mid = 0.5 * (x0 + x1)
+    config = dataclasses.replace(FAST_BO, endgame=True)
+    start = bo.Pose(mid - 40.0, y0 + 100.0, math.pi / 2)
+    far = _endgame_plan(bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)),
+                                            10.0, config, seed=0),
+                        scenario, posterior, beams, start, 5000.0)
+    assert far["outcome"] == "full tree" and far["endgame"]["gaps"] == 1
+    tour = far["endgame"]["tour_m"]
+    assert tour > math.hypot(mid - (mid - 40.0), 0.0)
+    near = _endgame_plan(bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)),
+                                             10.0, config, seed=0),
+                         scenario, posterior, beams, start, config.endgame_margin * tour - 1.0)
+    assert near["outcome"] == "endgame" and near["layers"] == {"endgame": "ok", "heading": "ok"}
+    assert near["viewpoint"][0] > mid and near["endgame"]["gap"][0] > mid
+    assert near["tree_nodes"] == 1
+
+
+def test_the_endgame_skips_the_gap_it_flies_to_and_gives_up_one_it_chose_twice():
+    scenario, posterior, beams = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    config = dataclasses.replace(FAST_BO, endgame=True)
+    planner = bo.MyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0, config,
+                               seed=0)
+    start = bo.Pose(0.5 * (x0 + x1) - 40.0, y0 + 100.0, math.pi / 2)
+    records = [_endgame_plan(planner, scenario, posterior, beams, start, 100.0)
+               for _ in range(5)]
+    # The beams never change here, so the gap stays: chosen, skipped while "being flown",
+    # chosen again, skipped, then given up.
+    assert [r["outcome"] for r in records] == ["endgame", "myopic", "endgame", "myopic",
+                                               "myopic"]
+    assert [r["endgame"]["given_up"] for r in records] == [0, 0, 0, 0, 1]
+
+
+@pytest.mark.parametrize("change", [{"endgame_margin": 0.5}, {"endgame_gap": 0.0}])
+def test_endgame_settings_are_checked(change):
+    with pytest.raises(ConfigError):
+        BOConfig(**change)

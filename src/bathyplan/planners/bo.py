@@ -49,6 +49,7 @@ from bathyplan.map.base import MapPosterior, standardised_mean
 from bathyplan.map.posterior import PointSet, SparsePosterior
 from bathyplan.planners.acquisition import UCBProblem, optimise_qucb_together, optimise_ucb
 from bathyplan.planners.base import Plan, PlanningContext
+from bathyplan.planners.endgame import Gap, find_gaps, nearest_neighbour_tour
 from bathyplan.planners.failsafe import (
     NUMERICAL_FAILURES,
     OptimiserLog,
@@ -75,6 +76,7 @@ from bathyplan.world.vehicle import DubinsPath, Pose, wrap_angle
 
 _OUTSIDE_PENALTY = 1e3
 _SIGMA_GRID = 5.0  # m: spacing of the grid searched for the area-wide sigma maximum
+_ENDGAME_TRIES = 2  # passes at one gap before the endgame gives it up
 
 
 def _bearing(a: Pose, x: float, y: float) -> float:
@@ -124,6 +126,8 @@ class _BOPlanner:
         self._beams_seen = 0
         self._swept_seabed_sigma = 0.0  # the current plan's (``rollout_after_edge``)
         self._log = OptimiserLog()  # the current plan's; the tree's callbacks add to it
+        self._endgame_tries: list[tuple[float, float]] = []  # every gap an endgame plan chose
+        self._endgame_current: tuple[float, float] | None = None  # the one being flown to now
 
     def _update_swept(self, context: PlanningContext) -> None:
         """Add the beams recorded since the last plan to the coverage belief."""
@@ -275,24 +279,17 @@ class _BOPlanner:
         record: dict[str, Any] = {"planner": self.name}
         c = self.config
 
+        endgame = self._endgame(context, record) if c.endgame and swept is not None else None
         t0 = time.perf_counter()
-        myopic_xy: np.ndarray | None = None
-        try:
-            myopic, _ = optimise_ucb(posterior, self.horizon_bounds(start, root=True), c.beta, 1,
-                                     self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
-                                     exclude=self._exclusion(start), mean_term=c.mean_term,
-                                     log=self._log, closed_form_gradient=c.closed_form_gradient)
-            if len(myopic) == 0:
-                raise PlanningFailure("the UCB optimum lies inside the excluded disc")
-            myopic_xy = myopic[0]
-            layers["myopic"] = "ok"
-        except NUMERICAL_FAILURES as exc:
-            layers["myopic"] = "failed"
-            record["myopic_error"] = describe(exc)
+        myopic_xy = None if endgame is not None else self._myopic_optimum(posterior, start,
+                                                                          layers, record)
         timing["myopic_s"] = time.perf_counter() - t0
 
         viewpoint, outcome, nodes, tree_heading = None, None, 1, None
-        if self.use_tree:
+        if endgame is not None:
+            viewpoint, outcome = endgame, "endgame"
+            layers["endgame"] = "ok"
+        elif self.use_tree:
             if time.perf_counter() < deadline:
                 try:
                     tree = TreeSearch(self._expand, self._condition, c.max_depth,
@@ -353,6 +350,77 @@ class _BOPlanner:
             "timing": {k: round(v, 4) for k, v in timing.items()},
         })
         return Plan(path, record)
+
+    def _myopic_optimum(self, posterior: MapPosterior, start: Pose, layers: dict[str, str],
+                        record: dict[str, Any]) -> np.ndarray | None:
+        """The analytic UCB optimum over the root's region outside the excluded disc (2,), or
+        ``None`` when it failed (``layers["myopic"]`` says which)."""
+        c = self.config
+        try:
+            myopic, _ = optimise_ucb(posterior, self.horizon_bounds(start, root=True), c.beta, 1,
+                                     self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
+                                     exclude=self._exclusion(start), mean_term=c.mean_term,
+                                     log=self._log, closed_form_gradient=c.closed_form_gradient)
+            if len(myopic) == 0:
+                raise PlanningFailure("the UCB optimum lies inside the excluded disc")
+            layers["myopic"] = "ok"
+            return myopic[0]
+        except NUMERICAL_FAILURES as exc:
+            layers["myopic"] = "failed"
+            record["myopic_error"] = describe(exc)
+            return None
+
+    def _endgame(self, context: PlanningContext, record: dict[str, Any]) -> np.ndarray | None:
+        """The viewpoint of the endgame's next gap, or ``None`` while the tour through the
+        gaps left, times ``endgame_margin``, is shorter than the remaining budget (the plan's
+        record gets the gaps, the tour and the budget either way;
+        :mod:`bathyplan.planners.endgame`).
+
+        The gap being flown to now is not a candidate (the plan is asked for before the
+        current path's last metres are flown, so its beams there are not in yet), and a gap
+        chosen ``_ENDGAME_TRIES`` times is given up (its swath cannot reach it, as in a corner
+        the turning radius rounds off), so the endgame never circles one place."""
+        c, start = self.config, context.start
+        current, self._endgame_current = self._endgame_current, None
+        assert self._swept is not None
+
+        def near(gap: Gap, point: tuple[float, float]) -> bool:
+            return math.hypot(gap.x - point[0], gap.y - point[1]) < self.turning_radius
+
+        gaps, given_up = [], 0
+        for gap in find_gaps(self._swept, c.endgame_gap):
+            if current is not None and near(gap, current):
+                continue
+            if sum(near(gap, tried) for tried in self._endgame_tries) >= _ENDGAME_TRIES:
+                given_up += 1
+                continue
+            gaps.append(gap)
+        info: dict[str, Any] = {"gaps": len(gaps), "given_up": given_up,
+                                "remaining_m": round(context.remaining_budget, 1)}
+        record["endgame"] = info
+        if not gaps:
+            return None
+        rx0, ry0, rx1, ry1 = self._region
+        points = np.array([[min(max(g.x, rx0), rx1), min(max(g.y, ry0), ry1)] for g in gaps])
+        order, length = nearest_neighbour_tour(start, points, self.turning_radius)
+        info.update({"gap_area_m2": round(sum(g.area for g in gaps), 1),
+                     "tour_m": round(length, 1)})
+        if c.endgame_margin * length < context.remaining_budget:
+            return None
+        gap = gaps[int(order[0])]
+        self._endgame_current = (gap.x, gap.y)
+        self._endgame_tries.append((gap.x, gap.y))
+        target = points[int(order[0])]
+        info["gap"] = [round(gap.x, 3), round(gap.y, 3), round(gap.area, 1)]
+        # A gap nearer than the excluded disc is crossed on a straight line, not circled to.
+        offset = math.hypot(target[0] - start.x, target[1] - start.y)
+        if offset < self.exclusion_radius:
+            bearing = start.yaw if offset < 1e-6 else _bearing(start, *target)
+            target = np.array([min(max(start.x + self.exclusion_radius * math.cos(bearing), rx0),
+                                   rx1),
+                               min(max(start.y + self.exclusion_radius * math.sin(bearing), ry0),
+                                   ry1)])
+        return target
 
     def _fallback(self, belief: Belief, start: Pose, record: dict[str, Any],
                   layers: dict[str, str]) -> tuple[np.ndarray, float | None, str]:

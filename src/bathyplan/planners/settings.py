@@ -84,6 +84,14 @@ class BOConfig:
             tree can keep leaving it for later. campaign-v15p did not show it as good as the
             default (:class:`~bathyplan.planners.value.EdgeCells`; docs/design.md, "The
             rollout after its edge").
+        endgame: once the tour through every gap left (groups of unswept seabed at least
+            ``endgame_gap`` m from every beam), times ``endgame_margin``, is as long as the
+            remaining budget, the planner flies that tour, nearest gap first, instead of its
+            tree or UCB optimum (outcome ``endgame``; off by default until a campaign has flown
+            it: :mod:`bathyplan.planners.endgame`, docs/design.md, "The endgame").
+        endgame_gap: how far from every beam unswept seabed must lie to count as a gap, m.
+        endgame_margin: safety factor on the tour's length, which counts straight transits to
+            one point per gap and not the pass each gap needs (at least 1).
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
@@ -129,6 +137,9 @@ class BOConfig:
     rollout_radius: float = 15.0
     rollout_samples: int = 64
     rollout_after_edge: bool = False
+    endgame: bool = False
+    endgame_gap: float = 5.0
+    endgame_margin: float = 1.5
     heading_initial: int = 6
     heading_iterations: int = 6
     heading_beta: float = 4.0
@@ -153,7 +164,7 @@ class BOConfig:
             if not isinstance(value, int) or value < (0 if name == "max_depth" else 1):
                 raise ConfigError(f"BOConfig.{name} must be a positive integer, got {value!r}")
         for name in ("beta", "horizon_radius", "value_step", "fantasy_step", "rollout_radius",
-                     "exclusion_turning_radii", "value_cell", "coverage_cell"):
+                     "exclusion_turning_radii", "value_cell", "coverage_cell", "endgame_gap"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"BOConfig.{name} must be positive")
         ratio = self.value_cell / self.coverage_cell
@@ -169,6 +180,9 @@ class BOConfig:
         if self.unswept_sigma not in UNSWEPT_SIGMAS:
             raise ConfigError(f"BOConfig.unswept_sigma must be one of {UNSWEPT_SIGMAS}, got "
                               f"{self.unswept_sigma!r}")
+        if not self.endgame_margin >= 1.0:
+            raise ConfigError(f"BOConfig.endgame_margin must be at least 1, got "
+                              f"{self.endgame_margin!r}")
         if not 0.0 <= self.mc_ftol < 1.0:
             raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
         if self.batch_siblings and (self.q < 2 or self.frontier_in_batch != "never"):

@@ -1,0 +1,65 @@
+import math
+
+import numpy as np
+import pytest
+
+from bathyplan.planners.endgame import find_gaps, nearest_neighbour_tour
+from bathyplan.planners.swept import SweptCells
+from bathyplan.world.area import SurveyArea
+from bathyplan.world.vehicle import DubinsSpace, Pose
+
+AREA = SurveyArea.rectangle(0.0, 100.0, 0.0, 100.0)
+
+
+def _swept_but(holes, cell=1.0):
+    """The area swept everywhere but the given (x0, y0, x1, y1) rectangles."""
+    swept = SweptCells.for_area(AREA, cell)
+    xx, yy = np.meshgrid(np.arange(0.5, 100.0, cell), np.arange(0.5, 100.0, cell))
+    keep = np.ones(xx.shape, dtype=bool)
+    for x0, y0, x1, y1 in holes:
+        keep &= ~((xx >= x0) & (xx < x1) & (yy >= y0) & (yy < y1))
+    swept.add(xx[keep], yy[keep])
+    return swept
+
+
+def test_a_hole_far_from_the_beams_is_a_gap_at_its_deepest_cell():
+    gaps = find_gaps(_swept_but([(40.0, 60.0, 60.0, 80.0)]), min_distance=5.0)
+    assert len(gaps) == 1
+    gap = gaps[0]
+    assert (gap.x, gap.y) == pytest.approx((50.0, 70.0), abs=1.0)
+    assert gap.depth == pytest.approx(10.0, abs=1.0)
+    # Only the cells 5 m or more from every beam count: a 12 m square of the 20 m hole.
+    assert gap.area == pytest.approx(144.0)
+
+
+def test_slivers_near_the_beams_are_not_gaps_and_gaps_come_largest_first():
+    swept = _swept_but([(10.0, 10.0, 14.0, 90.0),  # a 4 m slit: every cell within 2 m of a beam
+                        (70.0, 10.0, 90.0, 30.0), (20.0, 60.0, 50.0, 90.0)])
+    gaps = find_gaps(swept, min_distance=5.0)
+    assert len(gaps) == 2
+    assert gaps[0].area > gaps[1].area
+    assert gaps[0].x < 50.0 < gaps[1].x
+
+
+def test_before_any_beam_there_is_no_gap_and_outside_the_area_never_is():
+    assert find_gaps(SweptCells.for_area(AREA, 1.0), 5.0) == []
+    triangle = SurveyArea(((0.0, 0.0), (100.0, 0.0), (0.0, 100.0)))
+    swept = SweptCells.for_area(triangle, 1.0)
+    swept.add(np.array([10.0]), np.array([10.0]))
+    gaps = find_gaps(swept, 5.0)
+    assert len(gaps) == 1 and gaps[0].x + gaps[0].y <= 100.0 + 1.0
+    assert gaps[0].area < 0.5 * 100.0 * 100.0
+
+
+def test_the_tour_takes_the_nearest_point_next_and_counts_dubins_distances():
+    points = np.array([[90.0, 0.0], [30.0, 0.0], [60.0, 0.0]])
+    start = Pose(0.0, 0.0, 0.0)
+    order, length = nearest_neighbour_tour(start, points, 10.0)
+    assert order.tolist() == [1, 2, 0]
+    assert length == pytest.approx(90.0, rel=1e-6)  # straight ahead all the way
+    # Behind the vehicle, the turn costs more than the straight line.
+    order, length = nearest_neighbour_tour(Pose(0.0, 0.0, math.pi), points[:1], 10.0)
+    assert length > 90.0
+    assert length == pytest.approx(DubinsSpace(10.0).distance(
+        Pose(0.0, 0.0, math.pi), Pose(90.0, 0.0, 0.0)))
+    assert nearest_neighbour_tour(start, np.zeros((0, 2)), 10.0)[1] == 0.0
