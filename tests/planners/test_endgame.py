@@ -63,3 +63,13 @@ def test_the_tour_takes_the_nearest_point_next_and_counts_dubins_distances():
     assert length == pytest.approx(DubinsSpace(10.0).distance(
         Pose(0.0, 0.0, math.pi), Pose(90.0, 0.0, 0.0)))
     assert nearest_neighbour_tour(start, np.zeros((0, 2)), 10.0)[1] == 0.0
+
+
+def test_a_grid_without_an_outside_mask_treats_every_cell_as_inside():
+    swept = _swept_but([(40.0, 60.0, 60.0, 80.0)])
+    bare = SweptCells(swept.cell, swept.i0, swept.j0, swept.mask & ~swept.outside)
+    # The grid's last row and column (centres past the area's edge) are now unswept seabed,
+    # but they touch the beams, so the hole is the same gap (its deepest cell may be a tie).
+    (gap,), (same,) = find_gaps(bare, 5.0), find_gaps(swept, 5.0)
+    assert gap.area == same.area and gap.depth == same.depth
+    assert (gap.x, gap.y) == pytest.approx((same.x, same.y), abs=1.0)

@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt, label
+from scipy.ndimage import distance_transform_edt, label, maximum_position
 
 from bathyplan.planners.swept import SweptCells
 from bathyplan.world.vehicle import DubinsSpace, Pose
@@ -52,21 +52,22 @@ def find_gaps(swept: SweptCells, min_distance: float) -> list[Gap]:
     centre lies ``min_distance`` m or more from the centre of every cell a beam reached.
     Largest first. Before any beam there are none (the whole area is one unknown, not a gap).
     """
-    inside = ~swept.mask if swept.outside is None else ~swept.outside
+    inside = np.ones_like(swept.mask) if swept.outside is None else ~swept.outside
     beams = swept.mask & inside
     if not beams.any():
         return []
     distance = distance_transform_edt(~beams, sampling=swept.cell)
     groups, count = label(inside & ~swept.mask & (distance >= min_distance),
                           structure=np.ones((3, 3), dtype=bool))
-    gaps = []
-    for index in range(1, count + 1):
-        rows, cols = np.nonzero(groups == index)
-        deepest = int(np.argmax(distance[rows, cols]))
-        gaps.append(Gap(float((cols[deepest] + swept.i0 + 0.5) * swept.cell),
-                        float((rows[deepest] + swept.j0 + 0.5) * swept.cell),
-                        float(len(rows) * swept.cell**2),
-                        float(distance[rows[deepest], cols[deepest]])))
+    if count == 0:
+        return []
+    labels = np.arange(1, count + 1)
+    sizes = np.bincount(groups.ravel(), minlength=count + 1)[1:]
+    deepest = maximum_position(distance, groups, labels)
+    gaps = [Gap(float((col + swept.i0 + 0.5) * swept.cell),
+                float((row + swept.j0 + 0.5) * swept.cell),
+                float(size * swept.cell**2), float(distance[row, col]))
+            for (row, col), size in zip(deepest, sizes, strict=True)]
     return sorted(gaps, key=lambda gap: -gap.area)
 
 
