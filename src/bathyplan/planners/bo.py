@@ -22,6 +22,10 @@ stationary map interpolates across confidently are still worth a pass, and more 
 seabed (``unswept_sigma``). The myopic planner picks,
 among its UCB optimum and those two frontier points, the one whose path is worth most per metre.
 
+Endgame (``endgame``, off by default): once the tour through the gaps still left, times a
+margin, is as long as the remaining budget, either planner flies that tour, nearest gap first,
+instead of its tree or UCB optimum (outcome ``endgame``; :mod:`bathyplan.planners.endgame`).
+
 Fail-safes (the paper's §III-D) catch only numerical failures
 (:data:`~bathyplan.planners.failsafe.NUMERICAL_FAILURES`), in order: ``partial tree`` (the anytime
 tree's best root child at the deadline), ``myopic fallback`` (the myopic UCB optimum, computed
@@ -400,8 +404,7 @@ class _BOPlanner:
         record["endgame"] = info
         if not gaps:
             return None
-        rx0, ry0, rx1, ry1 = self._region
-        points = np.array([[min(max(g.x, rx0), rx1), min(max(g.y, ry0), ry1)] for g in gaps])
+        points = np.array([self._into_region(g.x, g.y) for g in gaps])
         order, length = nearest_neighbour_tour(start, points, self.turning_radius)
         info.update({"gap_area_m2": round(sum(g.area for g in gaps), 1),
                      "tour_m": round(length, 1)})
@@ -416,11 +419,14 @@ class _BOPlanner:
         offset = math.hypot(target[0] - start.x, target[1] - start.y)
         if offset < self.exclusion_radius:
             bearing = start.yaw if offset < 1e-6 else _bearing(start, *target)
-            target = np.array([min(max(start.x + self.exclusion_radius * math.cos(bearing), rx0),
-                                   rx1),
-                               min(max(start.y + self.exclusion_radius * math.sin(bearing), ry0),
-                                   ry1)])
+            target = self._into_region(start.x + self.exclusion_radius * math.cos(bearing),
+                                       start.y + self.exclusion_radius * math.sin(bearing))
         return target
+
+    def _into_region(self, x: float, y: float) -> np.ndarray:
+        """The point (2,) moved onto the search region where it lies outside it."""
+        rx0, ry0, rx1, ry1 = self._region
+        return np.array([min(max(x, rx0), rx1), min(max(y, ry0), ry1)])
 
     def _fallback(self, belief: Belief, start: Pose, record: dict[str, Any],
                   layers: dict[str, str]) -> tuple[np.ndarray, float | None, str]:
