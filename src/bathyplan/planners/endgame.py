@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt, label, maximum_position
+from scipy.ndimage import distance_transform_edt, find_objects, label
 
 from bathyplan.planners.swept import SweptCells
 from bathyplan.world.vehicle import DubinsSpace, Pose
@@ -61,13 +61,16 @@ def find_gaps(swept: SweptCells, min_distance: float) -> list[Gap]:
                           structure=np.ones((3, 3), dtype=bool))
     if count == 0:
         return []
-    labels = np.arange(1, count + 1)
-    sizes = np.bincount(groups.ravel(), minlength=count + 1)[1:]
-    deepest = maximum_position(distance, groups, labels)
-    gaps = [Gap(float((col + swept.i0 + 0.5) * swept.cell),
-                float((row + swept.j0 + 0.5) * swept.cell),
-                float(size * swept.cell**2), float(distance[row, col]))
-            for (row, col), size in zip(deepest, sizes, strict=True)]
+    gaps = []
+    for index, window in enumerate(find_objects(groups), start=1):
+        # The first deepest cell in row-major order (ties are common on a grid).
+        depth = np.where(groups[window] == index, distance[window], -1.0)
+        row, col = np.unravel_index(int(np.argmax(depth)), depth.shape)
+        row, col = row + window[0].start, col + window[1].start
+        gaps.append(Gap(float((col + swept.i0 + 0.5) * swept.cell),
+                        float((row + swept.j0 + 0.5) * swept.cell),
+                        float(np.count_nonzero(groups[window] == index) * swept.cell**2),
+                        float(distance[row, col])))
     return sorted(gaps, key=lambda gap: -gap.area)
 
 
