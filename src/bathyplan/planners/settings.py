@@ -87,8 +87,9 @@ class BOConfig:
         endgame: once the tour through every gap left (groups of unswept seabed at least
             ``endgame_gap`` m from every beam), times ``endgame_margin``, is as long as the
             remaining budget, the planner flies that tour, nearest gap first, instead of its
-            tree or UCB optimum (outcome ``endgame``; off by default until a campaign has flown
-            it: :mod:`bathyplan.planners.endgame`, docs/design.md, "The endgame").
+            tree or UCB optimum (outcome ``endgame``; never without a budget; off by default
+            until a campaign has flown it: :mod:`bathyplan.planners.endgame`, docs/design.md,
+            "The endgame").
         endgame_gap: how far from every beam unswept seabed must lie to count as a gap, m.
         endgame_margin: safety factor on the tour's length, which counts straight transits to
             one point per gap and not the pass each gap needs (at least 1).
