@@ -414,6 +414,33 @@ def test_the_endgame_flies_to_the_gap_once_the_budget_comes_into_view():
     assert near["tree_nodes"] == 1
 
 
+def test_the_endgame_overrides_an_edge_that_would_leave_the_gap_out_of_reach():
+    """The tour fits the budget from the start, but not after an edge away from the gap."""
+    scenario, posterior, beams = _half_surveyed_posterior()
+    x0, y0, x1, _ = scenario.area.bounds
+    config = dataclasses.replace(FAST_BO, endgame=True)
+    planner = bo.NonMyopicPlanner(scenario.area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0,
+                                  config, seed=0)
+    start = bo.Pose(0.5 * (x0 + x1) - 40.0, y0 + 100.0, math.pi)  # heading west, away
+    probe = {}
+    first = PlanningContext(start=start, area=scenario.area, distance=0.0, time=0.0,
+                            remaining_budget=math.inf, map=posterior, beams=beams)
+    planner._update_swept(first)
+    planner._endgame(first, probe)
+    budget = config.endgame_margin * probe["endgame"]["tour_m"] + 20.0
+    context = PlanningContext(start=start, area=scenario.area, distance=1000.0, time=0.0,
+                              remaining_budget=budget, map=posterior, beams=beams)
+    record = {}
+    target, tour = planner._endgame(context, record)
+    assert target is None and tour is not None
+    belief = bo.Belief(posterior, planner._swept)
+    west = np.array([x0 + 15.0, y0 + 100.0])
+    override = planner._endgame_after_edge(belief, context, tour, west, math.pi, record)
+    assert override is not None and override[0] > 0.5 * (x0 + x1)
+    assert record["endgame"]["trigger"] == "after the edge"
+    assert record["endgame"]["after_edge_tour_m"] > record["endgame"]["tour_m"]
+
+
 def test_the_endgame_skips_the_gap_it_flies_to_and_gives_up_one_it_chose_twice():
     scenario, posterior, beams = _half_surveyed_posterior()
     x0, y0, x1, _ = scenario.area.bounds

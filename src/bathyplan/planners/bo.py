@@ -95,6 +95,17 @@ class Belief:
     swept: SweptCells | None = None
 
 
+@dataclass(frozen=True)
+class _Tour:
+    """The endgame's tour: the gaps, their viewpoints (k, 2), the visiting order (k,), its
+    length (m)."""
+
+    gaps: list[Gap]
+    points: np.ndarray
+    order: np.ndarray
+    length: float
+
+
 class _BOPlanner:
     """What the myopic and non-myopic planners share."""
 
@@ -131,7 +142,8 @@ class _BOPlanner:
         self._swept_seabed_sigma = 0.0  # the current plan's (``rollout_after_edge``)
         self._log = OptimiserLog()  # the current plan's; the tree's callbacks add to it
         self._endgame_tries: list[tuple[float, float]] = []  # every gap an endgame plan chose
-        self._endgame_current: tuple[float, float] | None = None  # the one being flown to now
+        self._endgame_current: tuple[float, float] | None = None  # the one this plan flies to
+        self._endgame_flying: tuple[float, float] | None = None  # the one the last plan did
 
     def _update_swept(self, context: PlanningContext) -> None:
         """Add the beams recorded since the last plan to the coverage belief."""
@@ -283,7 +295,8 @@ class _BOPlanner:
         record: dict[str, Any] = {"planner": self.name}
         c = self.config
 
-        endgame = self._endgame(context, record) if c.endgame and swept is not None else None
+        endgame, tour = self._endgame(context, record) if c.endgame and swept is not None \
+            else (None, None)
         t0 = time.perf_counter()
         myopic_xy = None if endgame is not None else self._myopic_optimum(posterior, start,
                                                                           layers, record)
@@ -324,6 +337,12 @@ class _BOPlanner:
                     self._myopic_choice(belief, start, myopic_xy)
         if viewpoint is None:
             viewpoint, tree_heading, outcome = self._fallback(belief, start, record, layers)
+        if tour is not None and endgame is None:
+            endgame = self._endgame_after_edge(belief, context, tour, viewpoint, tree_heading,
+                                               record)
+            if endgame is not None:
+                viewpoint, tree_heading, outcome = endgame, None, "endgame"
+                layers["endgame"] = "ok"
 
         x, y = (float(v) for v in viewpoint)
         t0 = time.perf_counter()
@@ -374,48 +393,79 @@ class _BOPlanner:
             record["myopic_error"] = describe(exc)
             return None
 
-    def _endgame(self, context: PlanningContext, record: dict[str, Any]) -> np.ndarray | None:
-        """The viewpoint of the endgame's next gap, or ``None`` while the tour through the
-        gaps left, times ``endgame_margin``, is shorter than the remaining budget (the plan's
-        record gets the gaps, the tour and the budget either way;
-        :mod:`bathyplan.planners.endgame`).
+    def _gap_tour(self, swept: SweptCells, start: Pose, info: dict[str, Any]) -> _Tour | None:
+        """The tour from ``start`` through the gaps of ``swept`` still worth a visit, or
+        ``None`` without any; ``info`` gets the counts (:mod:`bathyplan.planners.endgame`).
 
-        The gap being flown to now is not a candidate (the plan is asked for before the
-        current path's last metres are flown, so its beams there are not in yet), and a gap
-        chosen ``_ENDGAME_TRIES`` times is given up (its swath cannot reach it, as in a corner
-        the turning radius rounds off), so the endgame never circles one place."""
-        c, start = self.config, context.start
-        current, self._endgame_current = self._endgame_current, None
-        assert self._swept is not None
-
+        The gap being flown to now is not one (the plan is asked for before the current path's
+        last metres are flown, so its beams there are not in yet), nor is a gap chosen
+        ``_ENDGAME_TRIES`` times already (its swath cannot reach it, as in a corner the turning
+        radius rounds off), so the endgame never circles one place."""
         def near(gap: Gap, point: tuple[float, float]) -> bool:
             return math.hypot(gap.x - point[0], gap.y - point[1]) < self.turning_radius
 
         gaps, given_up = [], 0
-        for gap in find_gaps(self._swept, c.endgame_gap):
-            if current is not None and near(gap, current):
+        for gap in find_gaps(swept, self.config.endgame_gap):
+            if self._endgame_flying is not None and near(gap, self._endgame_flying):
                 continue
             if sum(near(gap, tried) for tried in self._endgame_tries) >= _ENDGAME_TRIES:
                 given_up += 1
                 continue
             gaps.append(gap)
-        info: dict[str, Any] = {"gaps": len(gaps), "given_up": given_up,
-                                "remaining_m": round(context.remaining_budget, 1)}
-        record["endgame"] = info
+        info.update({"gaps": len(gaps), "given_up": given_up})
         if not gaps:
             return None
         points = np.array([self._into_region(g.x, g.y) for g in gaps])
         order, length = nearest_neighbour_tour(start, points, self.turning_radius)
         info.update({"gap_area_m2": round(sum(g.area for g in gaps), 1),
                      "tour_m": round(length, 1)})
-        if c.endgame_margin * length < context.remaining_budget:
+        return _Tour(gaps, points, order, length)
+
+    def _endgame(self, context: PlanningContext, record: dict[str, Any]
+                 ) -> tuple[np.ndarray | None, _Tour | None]:
+        """(the endgame's viewpoint, or ``None`` while ``endgame_margin`` times the tour
+        through the gaps left is shorter than the remaining budget; the tour). The plan's
+        record gets the gaps, the tour and the budget either way."""
+        assert self._swept is not None
+        info: dict[str, Any] = {"remaining_m": round(context.remaining_budget, 1)}
+        record["endgame"] = info
+        self._endgame_flying, self._endgame_current = self._endgame_current, None
+        tour = self._gap_tour(self._swept, context.start, info)
+        if tour is None or self.config.endgame_margin * tour.length < context.remaining_budget:
+            return None, tour
+        info["trigger"] = "tour"
+        return self._fly_tour(context.start, tour, info), tour
+
+    def _endgame_after_edge(self, belief: Belief, context: PlanningContext, tour: _Tour,
+                            viewpoint: np.ndarray, heading: float | None,
+                            record: dict[str, Any]) -> np.ndarray | None:
+        """The endgame's viewpoint if the edge the tree (or the UCB optimum) chose would leave
+        the gaps out of reach: if, from the edge's end, ``endgame_margin`` times the tour
+        through the gaps the edge does not sweep is longer than the budget left after the
+        edge. Else ``None``, and the planner flies its own choice."""
+        assert self._swept is not None
+        edge = self._edge(context.start, float(viewpoint[0]), float(viewpoint[1]), heading)
+        cover = covered_points(belief.posterior, edge, self.swath, self._swept.cell)
+        after: dict[str, Any] = {}
+        left = self._gap_tour(self._swept.with_points(cover[:, 0], cover[:, 1]), edge.end, after)
+        info = record["endgame"]
+        info["after_edge_tour_m"] = after.get("tour_m", 0.0)
+        if left is None or (self.config.endgame_margin * left.length
+                            < context.remaining_budget - edge.length):
             return None
-        gap = gaps[int(order[0])]
+        info["trigger"] = "after the edge"
+        return self._fly_tour(context.start, tour, info)
+
+    def _fly_tour(self, start: Pose, tour: _Tour, info: dict[str, Any]) -> np.ndarray:
+        """The viewpoint for the tour's first gap, which becomes the gap being flown to.
+
+        A gap nearer than the excluded disc is crossed on a straight line of the disc's
+        radius, not circled to."""
+        first = int(tour.order[0])
+        gap, target = tour.gaps[first], tour.points[first]
         self._endgame_current = (gap.x, gap.y)
         self._endgame_tries.append((gap.x, gap.y))
-        target = points[int(order[0])]
         info["gap"] = [round(gap.x, 3), round(gap.y, 3), round(gap.area, 1)]
-        # A gap nearer than the excluded disc is crossed on a straight line, not circled to.
         offset = math.hypot(target[0] - start.x, target[1] - start.y)
         if offset < self.exclusion_radius:
             bearing = start.yaw if offset < 1e-6 else _bearing(start, *target)
