@@ -457,7 +457,8 @@ def test_the_endgame_skips_the_gap_it_flies_to_and_gives_up_one_it_chose_twice()
     assert [r["endgame"]["given_up"] for r in records] == [0, 0, 0, 0, 1]
 
 
-@pytest.mark.parametrize("change", [{"endgame_margin": 0.5}, {"endgame_gap": 0.0}])
+@pytest.mark.parametrize("change", [{"endgame_margin": 0.5}, {"endgame_gap": 0.0},
+                                    {"endgame_order": "largest"}])
 def test_endgame_settings_are_checked(change):
     with pytest.raises(ConfigError):
         BOConfig(**change)

@@ -73,3 +73,13 @@ def test_a_grid_without_an_outside_mask_treats_every_cell_as_inside():
     (gap,), (same,) = find_gaps(bare, 5.0), find_gaps(swept, 5.0)
     assert gap.area == same.area and gap.depth == same.depth
     assert (gap.x, gap.y) == pytest.approx((same.x, same.y), abs=1.0)
+
+
+def test_by_worth_the_tour_takes_a_large_far_gap_before_small_near_ones():
+    points = np.array([[20.0, 0.0], [40.0, 0.0], [200.0, 0.0]])
+    worth = np.array([16.0, 16.0, 2000.0])
+    start = Pose(0.0, 0.0, 0.0)
+    assert nearest_neighbour_tour(start, points, 10.0)[0].tolist() == [0, 1, 2]
+    order, length = nearest_neighbour_tour(start, points, 10.0, worth)
+    assert order[0] == 2
+    assert length > 200.0

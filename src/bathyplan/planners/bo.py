@@ -416,7 +416,9 @@ class _BOPlanner:
         if not gaps:
             return None
         points = np.array([self._into_region(g.x, g.y) for g in gaps])
-        order, length = nearest_neighbour_tour(start, points, self.turning_radius)
+        worth = np.array([g.area for g in gaps]) if self.config.endgame_order == "worth" \
+            else None
+        order, length = nearest_neighbour_tour(start, points, self.turning_radius, worth)
         info.update({"gap_area_m2": round(sum(g.area for g in gaps), 1),
                      "tour_m": round(length, 1)})
         return _Tour(gaps, points, order, length)

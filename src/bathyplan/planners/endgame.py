@@ -12,7 +12,8 @@ So the planner keeps, beside its tree, the tour it would need to close every gap
 the connected groups of unswept cells at least ``min_distance`` from every beam (nearer
 holes are the map's interpolation, which campaign after campaign shows as good as the
 lawn-mower's), each visited at its deepest cell (the one farthest from the beams), in
-nearest-neighbour order by Dubins distance. Once that tour, times a safety margin, is as long
+nearest-neighbour order by Dubins distance (or, with ``endgame_order = "worth"``, each next
+the gap of most area per metre of the leg to it). Once that tour, times a safety margin, is as long
 as the remaining budget, the planner flies the tour instead of the tree.
 
 Written by hand: the tour is a handful of points, for which a nearest-neighbour order is as good
@@ -74,10 +75,12 @@ def find_gaps(swept: SweptCells, min_distance: float) -> list[Gap]:
     return sorted(gaps, key=lambda gap: -gap.area)
 
 
-def nearest_neighbour_tour(start: Pose, points: np.ndarray, turning_radius: float
-                           ) -> tuple[np.ndarray, float]:
-    """A tour from ``start`` through every point (k, 2), each next the nearest by Dubins
-    distance, arriving on the bearing from the previous point: (order (k,), length, m)."""
+def nearest_neighbour_tour(start: Pose, points: np.ndarray, turning_radius: float,
+                           worth: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """A tour from ``start`` through every point (k, 2), arriving at each on the bearing from
+    the previous one: (order (k,), length, m). Each next point is the nearest by Dubins
+    distance, or, given each point's ``worth`` (k,), the one of most worth per metre of the
+    leg to it (so a large far gap is not left to the end behind small near ones)."""
     space = DubinsSpace(turning_radius)
     left = list(range(len(points)))
     order, length, pose = [], 0.0, start
@@ -86,9 +89,12 @@ def nearest_neighbour_tour(start: Pose, points: np.ndarray, turning_radius: floa
         for k in left:
             x, y = float(points[k, 0]), float(points[k, 1])
             arrivals.append(Pose(x, y, math.atan2(y - pose.y, x - pose.x)))
-        distances = [space.distance(pose, arrival) for arrival in arrivals]
-        best = int(np.argmin(distances))
-        length += distances[best]
+        distances = np.array([space.distance(pose, arrival) for arrival in arrivals])
+        if worth is None:
+            best = int(np.argmin(distances))
+        else:
+            best = int(np.argmax(worth[left] / np.maximum(distances, 1e-9)))
+        length += float(distances[best])
         pose = arrivals[best]
         order.append(left.pop(best))
     return np.array(order, dtype=np.int64), length

@@ -15,6 +15,9 @@ FRONTIER_IN_BATCH = ("never", "below_root", "always")
 added to the q qUCB points), at the nodes below the root (the root keeps all its candidates;
 the look-ahead is cheaper), or at every node (a tree of the paper's size)."""
 
+ENDGAME_ORDERS = ("nearest", "worth")
+"""The endgame tour's order: the nearest gap next, or the gap of most area per metre of the leg."""
+
 UNSWEPT_SIGMAS = ("relief", "unseen", "slope")
 """What seabed no beam has reached is valued at: unseen seabed, more beside steep seabed
 (``relief``); unseen seabed, relative sigma 1 (``unseen``); the slope floor (``slope``). See
@@ -93,6 +96,9 @@ class BOConfig:
         endgame_gap: how far from every beam unswept seabed must lie to count as a gap, m.
         endgame_margin: safety factor on the tour's length, which counts straight transits to
             one point per gap and not the pass each gap needs (at least 1).
+        endgame_order: the tour's order: ``nearest`` (each next gap the nearest, the pilot's)
+            or ``worth`` (each next the gap of most area per metre of the leg to it; flown on
+            two chosen seeds only, docs/design.md, "The endgame").
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
@@ -141,6 +147,7 @@ class BOConfig:
     endgame: bool = False
     endgame_gap: float = 5.0
     endgame_margin: float = 1.5
+    endgame_order: str = "nearest"
     heading_initial: int = 6
     heading_iterations: int = 6
     heading_beta: float = 4.0
@@ -184,6 +191,9 @@ class BOConfig:
         if not self.endgame_margin >= 1.0:
             raise ConfigError(f"BOConfig.endgame_margin must be at least 1, got "
                               f"{self.endgame_margin!r}")
+        if self.endgame_order not in ENDGAME_ORDERS:
+            raise ConfigError(f"BOConfig.endgame_order must be one of {ENDGAME_ORDERS}, got "
+                              f"{self.endgame_order!r}")
         if not 0.0 <= self.mc_ftol < 1.0:
             raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
         if self.batch_siblings and (self.q < 2 or self.frontier_in_batch != "never"):
