@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from bathyplan.planners.endgame import find_gaps, nearest_neighbour_tour
+from bathyplan.planners.endgame import find_gaps, greedy_tour
 from bathyplan.planners.swept import SweptCells
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.vehicle import DubinsSpace, Pose
@@ -54,15 +54,15 @@ def test_before_any_beam_there_is_no_gap_and_outside_the_area_never_is():
 def test_the_tour_takes_the_nearest_point_next_and_counts_dubins_distances():
     points = np.array([[90.0, 0.0], [30.0, 0.0], [60.0, 0.0]])
     start = Pose(0.0, 0.0, 0.0)
-    order, length = nearest_neighbour_tour(start, points, 10.0)
+    order, length = greedy_tour(start, points, 10.0)
     assert order.tolist() == [1, 2, 0]
     assert length == pytest.approx(90.0, rel=1e-6)  # straight ahead all the way
     # Behind the vehicle, the turn costs more than the straight line.
-    order, length = nearest_neighbour_tour(Pose(0.0, 0.0, math.pi), points[:1], 10.0)
+    order, length = greedy_tour(Pose(0.0, 0.0, math.pi), points[:1], 10.0)
     assert length > 90.0
     assert length == pytest.approx(DubinsSpace(10.0).distance(
         Pose(0.0, 0.0, math.pi), Pose(90.0, 0.0, 0.0)))
-    assert nearest_neighbour_tour(start, np.zeros((0, 2)), 10.0)[1] == 0.0
+    assert greedy_tour(start, np.zeros((0, 2)), 10.0)[1] == 0.0
 
 
 def test_a_grid_without_an_outside_mask_treats_every_cell_as_inside():
@@ -79,7 +79,7 @@ def test_by_worth_the_tour_takes_a_large_far_gap_before_small_near_ones():
     points = np.array([[20.0, 0.0], [40.0, 0.0], [200.0, 0.0]])
     worth = np.array([16.0, 16.0, 2000.0])
     start = Pose(0.0, 0.0, 0.0)
-    assert nearest_neighbour_tour(start, points, 10.0)[0].tolist() == [0, 1, 2]
-    order, length = nearest_neighbour_tour(start, points, 10.0, worth)
+    assert greedy_tour(start, points, 10.0)[0].tolist() == [0, 1, 2]
+    order, length = greedy_tour(start, points, 10.0, worth)
     assert order[0] == 2
     assert length > 200.0

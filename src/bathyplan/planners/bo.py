@@ -23,8 +23,9 @@ seabed (``unswept_sigma``). The myopic planner picks,
 among its UCB optimum and those two frontier points, the one whose path is worth most per metre.
 
 Endgame (``endgame``, off by default): once the tour through the gaps still left, times a
-margin, is as long as the remaining budget, either planner flies that tour, nearest gap first,
-instead of its tree or UCB optimum (outcome ``endgame``; :mod:`bathyplan.planners.endgame`).
+margin, is as long as the remaining budget, either planner flies that tour (nearest gap first,
+or by area per metre with ``endgame_order``) instead of its tree or UCB optimum (outcome
+``endgame``; :mod:`bathyplan.planners.endgame`).
 
 Fail-safes (the paper's §III-D) catch only numerical failures
 (:data:`~bathyplan.planners.failsafe.NUMERICAL_FAILURES`), in order: ``partial tree`` (the anytime
@@ -53,7 +54,7 @@ from bathyplan.map.base import MapPosterior, standardised_mean
 from bathyplan.map.posterior import PointSet, SparsePosterior
 from bathyplan.planners.acquisition import UCBProblem, optimise_qucb_together, optimise_ucb
 from bathyplan.planners.base import Plan, PlanningContext
-from bathyplan.planners.endgame import Gap, find_gaps, nearest_neighbour_tour
+from bathyplan.planners.endgame import Gap, find_gaps, greedy_tour
 from bathyplan.planners.failsafe import (
     NUMERICAL_FAILURES,
     OptimiserLog,
@@ -418,7 +419,7 @@ class _BOPlanner:
         points = np.array([self._into_region(g.x, g.y) for g in gaps])
         worth = np.array([g.area for g in gaps]) if self.config.endgame_order == "worth" \
             else None
-        order, length = nearest_neighbour_tour(start, points, self.turning_radius, worth)
+        order, length = greedy_tour(start, points, self.turning_radius, worth)
         info.update({"gap_area_m2": round(sum(g.area for g in gaps), 1),
                      "tour_m": round(length, 1)})
         return _Tour(gaps, points, order, length)

@@ -64,18 +64,19 @@ def find_gaps(swept: SweptCells, min_distance: float) -> list[Gap]:
         return []
     gaps = []
     for index, window in enumerate(find_objects(groups), start=1):
+        member = groups[window] == index
         # The first deepest cell in row-major order (ties are common on a grid).
-        depth = np.where(groups[window] == index, distance[window], -1.0)
+        depth = np.where(member, distance[window], -1.0)
         row, col = np.unravel_index(int(np.argmax(depth)), depth.shape)
         row, col = row + window[0].start, col + window[1].start
         gaps.append(Gap(float((col + swept.i0 + 0.5) * swept.cell),
                         float((row + swept.j0 + 0.5) * swept.cell),
-                        float(np.count_nonzero(groups[window] == index) * swept.cell**2),
+                        float(np.count_nonzero(member) * swept.cell**2),
                         float(distance[row, col])))
     return sorted(gaps, key=lambda gap: -gap.area)
 
 
-def nearest_neighbour_tour(start: Pose, points: np.ndarray, turning_radius: float,
+def greedy_tour(start: Pose, points: np.ndarray, turning_radius: float,
                            worth: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """A tour from ``start`` through every point (k, 2), arriving at each on the bearing from
     the previous one: (order (k,), length, m). Each next point is the nearest by Dubins

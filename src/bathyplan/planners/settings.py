@@ -89,7 +89,7 @@ class BOConfig:
             rollout after its edge").
         endgame: once the tour through every gap left (groups of unswept seabed at least
             ``endgame_gap`` m from every beam), times ``endgame_margin``, is as long as the
-            remaining budget, the planner flies that tour, nearest gap first, instead of its
+            remaining budget, the planner flies that tour (in ``endgame_order``) instead of its
             tree or UCB optimum (outcome ``endgame``; never without a budget; off by default
             until a campaign has flown it: :mod:`bathyplan.planners.endgame`, docs/design.md,
             "The endgame").
