@@ -148,8 +148,8 @@ def slope_floor(online_map: MapModel, distance: np.ndarray, near_x: np.ndarray,
         return floor
     nearest = np.column_stack([np.asarray(near_x)[beside], np.asarray(near_y)[beside]])
     points, owner = np.unique(nearest, axis=0, return_inverse=True)
-    slope = mean_slope(lambda px, py: online_map.predict(px, py)[0], points[:, 0], points[:, 1],
-                       step)
+    slope = mean_slope(lambda px, py: mean_elevation(online_map, px, py), points[:, 0],
+                       points[:, 1], step)
     floor[beside] = slope[owner.ravel()] * distance[beside]
     return floor
 
