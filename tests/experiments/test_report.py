@@ -8,6 +8,7 @@ from bathyplan.experiments.report import (
     lawnmower_levels,
     least_sweep_rate,
     mean_interval,
+    plan_times,
     platform_lines,
     reach_efficiency,
     seed_spread,
@@ -217,3 +218,20 @@ def test_where_each_seed_draws_its_own_seabed_each_run_meets_its_own_seeds_lawnm
     shared_level, shared_length = lawnmower_levels(lawnmower, per_seed=False)
     assert shared_level == pytest.approx(0.2 + 0.01) and shared_length == pytest.approx(7000 / 3)
     assert np.isnan(distance_to_finish(informative[2]["metrics"], shared_level))
+
+
+def test_plan_times_leave_out_the_initial_plan_and_the_endgame_plans_that_did_not_plan():
+    plans = [
+        {"outcome": "initial", "timing": {"total_s": 0.0}},
+        {"outcome": "full tree", "layers": {"myopic": "ok", "tree": "ok"},
+         "timing": {"total_s": 1.2}},
+        # the tour's own trigger: neither the UCB optimum nor the tree ran
+        {"outcome": "endgame", "layers": {"endgame": "ok", "heading": "ok"},
+         "timing": {"total_s": 0.05}},
+        # the trigger after the tree's edge: the tree ran, so its time counts
+        {"outcome": "endgame", "layers": {"myopic": "ok", "tree": "ok", "endgame": "ok"},
+         "timing": {"total_s": 1.4}},
+        {"outcome": "myopic", "layers": {"myopic": "ok"}, "timing": {"total_s": 0.3}},
+        {"outcome": "plugin", "timing": {"total_s": 0.7}},  # a planner without layers counts
+    ]
+    assert plan_times(plans) == [1.2, 1.4, 0.3, 0.7]

@@ -345,9 +345,19 @@ def lawnmower_levels(lawnmower: list[dict], per_seed: bool) -> tuple[PerRun, Per
 
 
 def plan_times(plans: list[dict], key: str = "total_s") -> list[float]:
-    """``timing[key]`` of the plans that timed it, less the initial plan (no planning)."""
+    """``timing[key]`` of the plans that timed it and planned: less the initial plan and the
+    endgame plans that ran neither the tree nor the UCB optimum (the tour's own trigger skips
+    both; t_r is the time of the planner's optimisation, and counting those plans would lower
+    its median by the share of the survey the tour flies)."""
     return [p["timing"][key] for p in plans
-            if p.get("outcome") != "initial" and key in p.get("timing", {})]
+            if p.get("outcome") != "initial" and key in p.get("timing", {})
+            and not _skipped_optimisation(p)]
+
+
+def _skipped_optimisation(plan: dict) -> bool:
+    """An endgame plan flown without the tree or the UCB optimum."""
+    layers = plan.get("layers", {})
+    return plan.get("outcome") == "endgame" and "tree" not in layers and "myopic" not in layers
 
 
 def _plan_diagnostics(group: list[dict]) -> dict[str, float]:
@@ -927,6 +937,9 @@ def write_report(root: Path) -> Path:
               "before plans recorded them. Evaluations per acquisition: the calls of the "
               "acquisition function (a batch of restarts with its gradient, the raw-sample "
               "batches included) per optimisation ('—' for runs made before 2026-12-17). "
+              "t_r is over the plans that ran the planner's optimisation: an endgame plan "
+              "on the tour's own trigger runs none and is left out (one on the trigger after "
+              "the tree's edge ran the tree and counts). "
               "t_r in map steps: each plan's time over its run's wall time per map "
               "training step (the same computation in every run, so the host's speed "
               "cancels; at the 20 ms step the map targets, 1 s is 50 steps; runs trained on "
