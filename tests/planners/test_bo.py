@@ -13,12 +13,14 @@ from bathyplan.errors import ConfigError
 from bathyplan.map.svgp import MapConfig
 from bathyplan.planners.acquisition import optimise_ucb
 from bathyplan.planners.base import PlanningContext
+from bathyplan.planners.endgame import greedy_tour
 from bathyplan.planners.failsafe import PlanningFailure
 from bathyplan.planners.settings import FRONTIER_IN_BATCH, UNSWEPT_SIGMAS, BOConfig
 from bathyplan.planners.swept import SweptCells
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.survey.runner import run_to_folder
 from bathyplan.survey.settings import SurveyConfig
+from bathyplan.world.area import SurveyArea
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import Beams, BeamStore, FanSwath, SonarConfig
 from bathyplan.world.vehicle import DubinsPath
@@ -457,8 +459,41 @@ def test_the_endgame_skips_the_gap_it_flies_to_and_gives_up_one_it_chose_twice()
     assert [r["endgame"]["given_up"] for r in records] == [0, 0, 0, 0, 1]
 
 
+def test_the_endgame_can_weigh_the_nearest_tour_while_flying_the_gaps_by_worth():
+    """By worth the tour flies to the large far gap first and back to the small near ones; with
+    ``endgame_length = "nearest"`` the triggers weigh the nearest-neighbour tour instead, while
+    the order stays the one by worth."""
+    area = SurveyArea.rectangle(0.0, 200.0, 0.0, 200.0)
+    swept = SweptCells.for_area(area, 1.0)
+    xx, yy = np.meshgrid(np.arange(0.5, 200.0), np.arange(0.5, 200.0))
+    keep = np.ones(xx.shape, dtype=bool)
+    for x0, y0, x1, y1 in [(33.0, 33.0, 47.0, 47.0), (63.0, 33.0, 77.0, 47.0),
+                           (140.0, 140.0, 180.0, 180.0)]:
+        keep &= ~((xx >= x0) & (xx < x1) & (yy >= y0) & (yy < y1))
+    swept.add(xx[keep], yy[keep])
+    start = bo.Pose(20.0, 40.0, 0.0)
+    tours, infos = {}, {}
+    for length in ("ordered", "nearest"):
+        config = dataclasses.replace(FAST_BO, endgame=True, endgame_order="worth",
+                                     endgame_length=length)
+        planner = bo.MyopicPlanner(area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0, config,
+                                   seed=0)
+        infos[length] = {}
+        tours[length] = planner._gap_tour(swept, start, infos[length])
+    ordered, nearest = tours["ordered"], tours["nearest"]
+    assert ordered.order.tolist() == nearest.order.tolist()
+    assert int(ordered.order[0]) == 0  # the largest gap (gaps come largest first) goes first
+    by_nearest = greedy_tour(start, nearest.points, 10.0)[1]
+    assert nearest.length == pytest.approx(by_nearest)
+    assert nearest.length < 0.8 * ordered.length
+    assert infos["nearest"]["tour_m"] == pytest.approx(by_nearest, abs=0.05)
+    assert infos["nearest"]["ordered_tour_m"] == pytest.approx(ordered.length, abs=0.05)
+    assert "ordered_tour_m" not in infos["ordered"]
+
+
 @pytest.mark.parametrize("change", [{"endgame_margin": 0.5}, {"endgame_gap": 0.0},
-                                    {"endgame_order": "largest"}])
+                                    {"endgame_order": "largest"},
+                                    {"endgame_length": "shortest"}])
 def test_endgame_settings_are_checked(change):
     with pytest.raises(ConfigError):
         BOConfig(**change)

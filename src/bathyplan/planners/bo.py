@@ -98,8 +98,9 @@ class Belief:
 
 @dataclass(frozen=True)
 class _Tour:
-    """The endgame's tour: the gaps, their viewpoints (k, 2), the visiting order (k,), its
-    length (m)."""
+    """The endgame's tour: the gaps, their viewpoints (k, 2), the visiting order (k,), and the
+    length (m) the triggers weigh (``endgame_length``: this order's, or the nearest-neighbour
+    tour's)."""
 
     gaps: list[Gap]
     points: np.ndarray
@@ -420,8 +421,11 @@ class _BOPlanner:
         worth = np.array([g.area for g in gaps]) if self.config.endgame_order == "worth" \
             else None
         order, length = greedy_tour(start, points, self.turning_radius, worth)
-        info.update({"gap_area_m2": round(sum(g.area for g in gaps), 1),
-                     "tour_m": round(length, 1)})
+        info["gap_area_m2"] = round(sum(g.area for g in gaps), 1)
+        if worth is not None and self.config.endgame_length == "nearest":
+            info["ordered_tour_m"] = round(length, 1)
+            length = greedy_tour(start, points, self.turning_radius)[1]
+        info["tour_m"] = round(length, 1)
         return _Tour(gaps, points, order, length)
 
     def _endgame(self, context: PlanningContext, record: dict[str, Any]

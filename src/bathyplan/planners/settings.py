@@ -18,6 +18,11 @@ the look-ahead is cheaper), or at every node (a tree of the paper's size)."""
 ENDGAME_ORDERS = ("nearest", "worth")
 """The endgame tour's order: the nearest gap next, or the gap of most area per metre of the leg."""
 
+ENDGAME_LENGTHS = ("ordered", "nearest")
+"""Which tour's length the endgame's triggers weigh against the budget: the tour in
+``endgame_order`` (as it would be flown), or the nearest-neighbour tour (the shortest the greedy
+tour finds: what closing every gap costs at least)."""
+
 UNSWEPT_SIGMAS = ("relief", "unseen", "slope")
 """What seabed no beam has reached is valued at: unseen seabed, more beside steep seabed
 (``relief``); unseen seabed, relative sigma 1 (``unseen``); the slope floor (``slope``). See
@@ -97,8 +102,14 @@ class BOConfig:
         endgame_margin: safety factor on the tour's length, which counts straight transits to
             one point per gap and not the pass each gap needs (at least 1).
         endgame_order: the tour's order: ``nearest`` (each next gap the nearest, the pilot's)
-            or ``worth`` (each next the gap of most area per metre of the leg to it; flown on
-            two chosen seeds only, docs/design.md, "The endgame").
+            or ``worth`` (each next the gap of most area per metre of the leg to it;
+            campaign-v17, docs/design.md, "The endgame").
+        endgame_length: which tour's length the triggers weigh against the budget:
+            ``ordered`` (the tour in ``endgame_order``) or ``nearest`` (the nearest-neighbour
+            tour, the least the greedy tour finds to close every gap). With the order by worth
+            the ordered tour zig-zags, so ``ordered`` starts the endgame earlier than the gaps
+            need; ``nearest`` separates when the gaps need the budget from which gap goes
+            first. The same with ``endgame_order = "nearest"``.
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
@@ -148,6 +159,7 @@ class BOConfig:
     endgame_gap: float = 5.0
     endgame_margin: float = 1.5
     endgame_order: str = "nearest"
+    endgame_length: str = "ordered"
     heading_initial: int = 6
     heading_iterations: int = 6
     heading_beta: float = 4.0
@@ -194,6 +206,9 @@ class BOConfig:
         if self.endgame_order not in ENDGAME_ORDERS:
             raise ConfigError(f"BOConfig.endgame_order must be one of {ENDGAME_ORDERS}, got "
                               f"{self.endgame_order!r}")
+        if self.endgame_length not in ENDGAME_LENGTHS:
+            raise ConfigError(f"BOConfig.endgame_length must be one of {ENDGAME_LENGTHS}, got "
+                              f"{self.endgame_length!r}")
         if not 0.0 <= self.mc_ftol < 1.0:
             raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
         if self.batch_siblings and (self.q < 2 or self.frontier_in_batch != "never"):
