@@ -77,7 +77,7 @@ def find_gaps(swept: SweptCells, min_distance: float) -> list[Gap]:
 
 
 def greedy_tour(start: Pose, points: np.ndarray, turning_radius: float,
-                           worth: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+                worth: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """A tour from ``start`` through every point (k, 2), arriving at each on the bearing from
     the previous one: (order (k,), length, m). Each next point is the nearest by Dubins
     distance, or, given each point's ``worth`` (k,), the one of most worth per metre of the

@@ -191,24 +191,15 @@ class BOConfig:
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise ConfigError(f"BOConfig.value_cell ({self.value_cell}) must be a whole multiple "
                               f"of coverage_cell ({self.coverage_cell})")
-        if self.mean_term not in MEAN_TERMS:
-            raise ConfigError(f"BOConfig.mean_term must be one of {MEAN_TERMS}, got "
-                              f"{self.mean_term!r}")
-        if self.frontier_in_batch not in FRONTIER_IN_BATCH:
-            raise ConfigError(f"BOConfig.frontier_in_batch must be one of {FRONTIER_IN_BATCH}, "
-                              f"got {self.frontier_in_batch!r}")
-        if self.unswept_sigma not in UNSWEPT_SIGMAS:
-            raise ConfigError(f"BOConfig.unswept_sigma must be one of {UNSWEPT_SIGMAS}, got "
-                              f"{self.unswept_sigma!r}")
+        for name, choices in (("mean_term", MEAN_TERMS), ("frontier_in_batch", FRONTIER_IN_BATCH),
+                              ("unswept_sigma", UNSWEPT_SIGMAS), ("endgame_order", ENDGAME_ORDERS),
+                              ("endgame_length", ENDGAME_LENGTHS)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(f"BOConfig.{name} must be one of {choices}, got "
+                                  f"{getattr(self, name)!r}")
         if not self.endgame_margin >= 1.0:
             raise ConfigError(f"BOConfig.endgame_margin must be at least 1, got "
                               f"{self.endgame_margin!r}")
-        if self.endgame_order not in ENDGAME_ORDERS:
-            raise ConfigError(f"BOConfig.endgame_order must be one of {ENDGAME_ORDERS}, got "
-                              f"{self.endgame_order!r}")
-        if self.endgame_length not in ENDGAME_LENGTHS:
-            raise ConfigError(f"BOConfig.endgame_length must be one of {ENDGAME_LENGTHS}, got "
-                              f"{self.endgame_length!r}")
         if not 0.0 <= self.mc_ftol < 1.0:
             raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
         if self.batch_siblings and (self.q < 2 or self.frontier_in_batch != "never"):
