@@ -36,6 +36,7 @@ maxiter = 10
 mc_samples = 16
 heading_initial = 4
 heading_iterations = 1
+endgame = false  # on a 150 m budget the endgame would fly every plan, and no plan would be timed
 """
 
 

@@ -21,8 +21,10 @@ from bathyplan.world.sonar import SonarConfig
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 
+# endgame off: on a 300 m survey it would fly every plan, and the tree would not plan on the map.
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,
-                   heading_initial=4, heading_iterations=2, rollout_samples=16, value_across=6)
+                   heading_initial=4, heading_iterations=2, rollout_samples=16, value_across=6,
+                   endgame=False)
 
 
 def _config(device):

@@ -25,9 +25,11 @@ from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import Beams, BeamStore, FanSwath, SonarConfig
 from bathyplan.world.vehicle import DubinsPath
 
+# The tree's and the fail-safes' tests. On these 300 m surveys of `synthetic` the endgame (on by
+# default) would fly every plan from the first; its own tests turn it on.
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,
                    heading_initial=4, heading_iterations=2, rollout_samples=16, value_across=6,
-                   horizon_radius=50.0)
+                   horizon_radius=50.0, endgame=False)
 
 
 def _config(**survey):
@@ -178,10 +180,11 @@ def test_a_layer_that_raises_a_programming_error_stops_the_survey(tmp_path, monk
         _run(tmp_path, f"broken-{layer}")
 
 
-@pytest.mark.parametrize(("planner", "batch_siblings"),
-                         [("nonmyopic", False), ("myopic", False), ("nonmyopic", True)])
-def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner, batch_siblings):
-    config = _config().replace("bo", batch_siblings=batch_siblings)
+@pytest.mark.parametrize(("planner", "settings"),
+                         [("nonmyopic", {}), ("myopic", {}), ("nonmyopic", {"batch_siblings": True}),
+                          ("nonmyopic", {"endgame": True})])
+def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner, settings):
+    config = _config().replace("bo", **settings)
     runs = [_run(tmp_path, f"{planner}{k}", planner, config)[1] for k in range(2)]
 
     def decisions(out):
@@ -190,10 +193,12 @@ def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner, bat
     assert decisions(runs[0]) == decisions(runs[1])
     assert (runs[0] / "metrics.csv").read_bytes() == (runs[1] / "metrics.csv").read_bytes()
     assert len(decisions(runs[0])) >= 3
-    if batch_siblings:
-        later = decisions(runs[0])[1:]
+    later = decisions(runs[0])[1:]
+    if settings.get("batch_siblings"):
         assert {p["outcome"] for p in later} == {"full tree"}
         assert all(p["layers"]["tree"] == "ok" for p in later)
+    if settings.get("endgame"):
+        assert "endgame" in {p["outcome"] for p in later}
 
 
 def _half_surveyed_posterior():

@@ -13,8 +13,10 @@ FAST = ["--beams", "16", "--ping-rate", "2", "--no-progress", "--inducing", "16"
 
 def test_the_time_lapse_has_one_frame_per_checkpoint(tmp_path):
     out = tmp_path / "run"
+    config = tmp_path / "no-endgame.toml"  # on 300 m the endgame would fly every plan: no candidates
+    config.write_text("[bo]\nendgame = false\n")
     assert main(["survey", "--scenario", "synthetic", "--planner", "myopic", "--budget", "300",
-                 *FAST, "--out", str(out)]) == 0
+                 "--config", str(config), *FAST, "--out", str(out)]) == 0
     checkpoints = len(list((out / "checkpoints").glob("map_*.pt")))
     plans = [json.loads(line) for line in (out / "plans.jsonl").read_text().splitlines()]
     # What the frames draw: each plan's viewpoint among the candidates it was chosen from.

@@ -22,10 +22,10 @@ stationary map interpolates across confidently are still worth a pass, and more 
 seabed (``unswept_sigma``). The myopic planner picks,
 among its UCB optimum and those two frontier points, the one whose path is worth most per metre.
 
-Endgame (``endgame``, off by default): once the tour through the gaps still left, times a
-margin, is as long as the remaining budget, either planner flies that tour (nearest gap first,
-or by area per metre with ``endgame_order``) instead of its tree or UCB optimum (outcome
-``endgame``; :mod:`bathyplan.planners.endgame`).
+Endgame (``endgame``, on by default since campaign-v17): once the tour through the gaps still
+left, times a margin, is as long as the remaining budget, either planner flies that tour (by
+area per metre of the leg, or nearest gap first, ``endgame_order``) instead of its tree or UCB
+optimum (outcome ``endgame``; :mod:`bathyplan.planners.endgame`).
 
 Fail-safes (the paper's §III-D) catch only numerical failures
 (:data:`~bathyplan.planners.failsafe.NUMERICAL_FAILURES`), in order: ``partial tree`` (the anytime

@@ -95,15 +95,15 @@ class BOConfig:
         endgame: once the tour through every gap left (groups of unswept seabed at least
             ``endgame_gap`` m from every beam), times ``endgame_margin``, is as long as the
             remaining budget, the planner flies that tour (in ``endgame_order``) instead of its
-            tree or UCB optimum (outcome ``endgame``; never without a budget; off by default
-            until a campaign has flown it: :mod:`bathyplan.planners.endgame`, docs/design.md,
-            "The endgame").
+            tree or UCB optimum (outcome ``endgame``; never without a budget; on by default
+            since campaign-v17, with ``endgame_order = "worth"``:
+            :mod:`bathyplan.planners.endgame`, docs/design.md, "The endgame").
         endgame_gap: how far from every beam unswept seabed must lie to count as a gap, m.
         endgame_margin: safety factor on the tour's length, which counts straight transits to
             one point per gap and not the pass each gap needs (at least 1).
-        endgame_order: the tour's order: ``nearest`` (each next gap the nearest, the pilot's)
-            or ``worth`` (each next the gap of most area per metre of the leg to it;
-            campaign-v17, docs/design.md, "The endgame").
+        endgame_order: the tour's order: ``worth`` (each next the gap of most area per metre
+            of the leg to it; campaign-v17, the default) or ``nearest`` (each next gap the
+            nearest, the pilot's; docs/design.md, "The endgame").
         endgame_length: which tour's length the triggers weigh against the budget:
             ``ordered`` (the tour in ``endgame_order``) or ``nearest`` (the nearest-neighbour
             tour, the least the greedy tour finds to close every gap). With the order by worth
@@ -155,10 +155,10 @@ class BOConfig:
     rollout_radius: float = 15.0
     rollout_samples: int = 64
     rollout_after_edge: bool = False
-    endgame: bool = False
+    endgame: bool = True
     endgame_gap: float = 5.0
     endgame_margin: float = 1.5
-    endgame_order: str = "nearest"
+    endgame_order: str = "worth"
     endgame_length: str = "ordered"
     heading_initial: int = 6
     heading_iterations: int = 6
