@@ -5,6 +5,7 @@ import pytest
 
 from bathyplan.experiments.report import (
     distance_to_finish,
+    error_split_table,
     lawnmower_levels,
     least_sweep_rate,
     mean_interval,
@@ -235,3 +236,29 @@ def test_plan_times_leave_out_the_initial_plan_and_the_endgame_plans_that_did_no
         {"outcome": "plugin", "timing": {"total_s": 0.7}},  # a planner without layers counts
     ]
     assert plan_times(plans) == [1.2, 1.4, 0.3, 0.7]
+
+
+def test_the_error_split_is_read_half_way_and_where_each_run_reaches_the_level():
+    """Two informative runs: one reaches the lawn-mower's level (0.11 m) at 1,500 m, one never;
+    half way (1,000 m of the lawn-mower's 2,000) each has its gaps holding 60 % of the error."""
+    distance = np.arange(0.0, 2001.0, 500.0)
+
+    def run(seed, rmse, split=True):
+        metrics = {"distance_m": distance, "rmse_m": np.asarray(rmse),
+                   "coverage": distance / 2000.0}
+        if split:
+            metrics.update(rmse_swept_m=np.full(len(distance), 0.08),
+                           gap_error_share=np.array([1.0, 0.8, 0.6, 0.2, 0.1]))
+        return {"seed": f"seed{seed:03d}", "summary": {"distance_m": 2000.0},
+                "metrics": metrics}
+
+    runs = {("s", "lawnmower"): [run(0, [1.0, 0.8, 0.5, 0.3, 0.1])],
+            ("s", "nonmyopic"): [run(0, [1.0, 0.5, 0.2, 0.1, 0.1]),
+                                 run(1, [1.0, 0.5, 0.2, 0.15, 0.12]),
+                                 run(2, [1.0, 0.5, 0.2, 0.1, 0.1], split=False)]}
+    table = error_split_table(runs, "s")
+    row = next(line for line in table if line.startswith("| nonmyopic"))
+    # Two runs with the split; half way both at 50 % coverage, 0.2 m, gaps 60 %; one reaches.
+    assert row == ("| nonmyopic | 2 | 50.0 % | 0.200 | 0.080 | 60 % | 1 | 1500 | 75.0 % | "
+                   "0.100 | 0.080 | 20 % |")
+    assert error_split_table({("s", "nonmyopic"): runs[("s", "nonmyopic")]}, "s") == []

@@ -216,6 +216,11 @@ def test_error_bands_split_the_cells_and_the_error_and_unseen_seabed_is_worse():
     whole = evaluator(online)["rmse_m"]
     pooled = np.sqrt(sum(b["cells_share"] * b["rmse_m"] ** 2 for b in bands))
     assert pooled == pytest.approx(whole, rel=1e-6)
+    # The checkpoints' split is the first band against the rest.
+    scores = evaluator(online, distance)
+    assert scores["rmse_swept_m"] == pytest.approx(bands[0]["rmse_m"], rel=1e-9)
+    assert scores["gap_error_share"] == pytest.approx(1.0 - bands[0]["squared_error_share"])
+    assert np.isnan(evaluator(online)["rmse_swept_m"])  # no beams, no split
 
 
 def test_the_sigma_diagnostics_on_fewer_cells_leave_the_rmse_to_the_bit():

@@ -26,6 +26,11 @@
   in bands of distance to the nearest beam (``final_error_by_beam_distance`` in each run's
   summary; for runs made before it was recorded, recomputed once from ``map_final.pt`` and
   ``beams.npz`` and kept in the run folder as ``final_error_by_beam_distance.json``).
+- Where the error is as the survey goes: per planner, at half the lawn-mower's length and where
+  each run first reaches the level, the coverage, the RMSE over swept seabed and the gaps'
+  share of the squared error (``rmse_swept_m`` and ``gap_error_share`` in ``metrics.csv``;
+  left out for runs made before they were recorded): whether what keeps a map above the level
+  is the map's error on the seabed it has seen or the seabed it has not.
 - The seabed's fine relief: the RMS of its relief finer than 2, 5 and 10 m over the area,
   about the error of a map that smooths the seabed at that scale (recomputed from the first
   run's scenario).
@@ -53,7 +58,7 @@ from bathyplan.errors import DataError
 from bathyplan.experiments.archive import figure4_moments, nearest_checkpoints
 from bathyplan.registry import make_map
 from bathyplan.survey.coverage import SWEEP_BOUND_SHARES
-from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, read_metrics
+from bathyplan.survey.mapping import BEAM_DISTANCE_BANDS_M, SWEPT_M, read_metrics
 from bathyplan.survey.outputs import platform_label, read_plans
 from bathyplan.world.bathymetry import fine_relief_rms
 from bathyplan.world.scenarios import seabed_per_seed
@@ -189,6 +194,59 @@ def error_band_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> 
             "squared error / RMSE in m):", "",
             "| planner | runs | " + " | ".join(names) + " |",
             "| --- | --- | " + " | ".join("---" for _ in names) + " |", *lines, ""]
+
+
+def _split_at(run: dict, index: int) -> tuple[float, float, float, float]:
+    """(coverage, RMSE, RMSE over swept seabed, gaps' share of the squared error) at a
+    checkpoint of the run."""
+    m = run["metrics"]
+    return (float(m["coverage"][index]), float(m["rmse_m"][index]),
+            float(m["rmse_swept_m"][index]), float(m["gap_error_share"][index]))
+
+
+def error_split_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
+    """Markdown rows: per planner, the error split (:func:`_split_at`, means over the runs) at
+    half the lawn-mower's length and at each run's first checkpoint at the level. Runs whose
+    ``metrics.csv`` predates the split are left out; nothing without a lawn-mower."""
+    lawnmower = runs.get((scenario, "lawnmower"))
+    if not lawnmower:
+        return []
+    level, length = lawnmower_levels(lawnmower, seabed_per_seed(scenario))
+    lines = []
+    for (name, planner), group in sorted(runs.items()):
+        split = [r for r in group if "rmse_swept_m" in r["metrics"]]
+        if name != scenario or not split:
+            continue
+        half, reached = [], []
+        for run in split:
+            distance = run["metrics"]["distance_m"]
+            half.append(_split_at(run, int(np.argmin(np.abs(
+                distance - 0.5 * value_for_run(length, run))))))
+            k = first_at_level(run["metrics"], value_for_run(level, run))
+            if k is not None:
+                reached.append((float(distance[k]), *_split_at(run, k)))
+
+        def cells(rows: list[tuple[float, ...]], first: int) -> list[str]:
+            mean = np.nanmean(np.array(rows), axis=0) if rows else [np.nan] * (first + 4)
+            return [f"{100 * mean[first]:.1f} %", _number(mean[first + 1], 3),
+                    _number(mean[first + 2], 3), f"{100 * mean[first + 3]:.0f} %"]
+
+        at_level = ([_number(np.mean([r[0] for r in reached]), 0), *cells(reached, 1)]
+                    if reached else ["never"] + ["—"] * 4)
+        lines.append(f"| {planner} | {len(split)} | " + " | ".join(cells(half, 0)) + " | "
+                     f"{len(reached)} | " + " | ".join(at_level) + " |")
+    if not lines:
+        return []
+    return [f"Where the error is as the survey goes, at half the lawn-mower's length and where "
+            f"each run first reaches the level: coverage, RMSE (m), RMSE over swept seabed "
+            f"(cells within {SWEPT_M:g} m of a beam, m) and the gaps' share of the squared "
+            "error, means over the runs. A map held above the level by its swept seabed needs "
+            "a better map, one held by its gaps a better path:", "",
+            "| planner | runs | half way: coverage | RMSE | on swept seabed | gaps' share | "
+            "runs at the level | distance (m) | coverage | RMSE | on swept seabed | "
+            "gaps' share |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            *lines, ""]
 
 
 def fine_relief_lines(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
@@ -916,6 +974,7 @@ def write_report(root: Path) -> Path:
             lines += [f"Targets on {scenario} (docs/design.md, \"Evaluation\"), on the runs "
                       "above:", "", *targets]
         lines += error_band_table(runs, scenario)
+        lines += error_split_table(runs, scenario)
         lines += fine_relief_lines(runs, scenario)
     lines += ["## Table II: planner component times (s, mean ± std over plans)", "",
               "| planner | component | time |", "| --- | --- | --- |"]

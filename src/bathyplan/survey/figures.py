@@ -113,9 +113,14 @@ def map_figure(result: SurveyResult, scenario: Scenario, mean: np.ndarray, std: 
 
 
 def rmse_figure(metrics: dict[str, np.ndarray], title: str, path: Path) -> None:
-    """RMSE and coverage against distance travelled."""
+    """RMSE (whole area, and over swept seabed where ``metrics.csv`` has it) and coverage
+    against distance travelled."""
     fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.plot(metrics["distance_m"], metrics["rmse_m"], color="tab:blue", lw=1.5, label="RMSE")
+    if "rmse_swept_m" in metrics:
+        ax.plot(metrics["distance_m"], metrics["rmse_swept_m"], color="tab:blue", lw=1,
+                ls=":", label="RMSE over swept seabed")
+        ax.legend(fontsize=8, loc="upper right")
     ax.set_xlabel("distance travelled (m)")
     ax.set_ylabel("RMSE against ground truth (m)", color="tab:blue")
     ax.set_ylim(bottom=0)

@@ -17,6 +17,10 @@ Diagnostics of the map's uncertainty, at every checkpoint (docs/design.md, "Map"
   data; what the GeoTIFF's sigma band holds); 95 % for a calibrated Gaussian map;
 - ``sigma_near_m`` / ``sigma_far_m``: median latent sigma (what planners steer by) in cells within
   ``NEAR_M`` of a beam and farther than ``FAR_M`` from every beam (NaN where there is no such cell);
+- ``rmse_swept_m`` / ``gap_error_share``: the RMSE over swept seabed (cells within
+  ``SWEPT_M`` of a beam) and the share of the squared error in the rest, the gaps (NaN before
+  any beam): whether the map's error at that moment is the map's (its capacity, the sonar) or
+  the path's (seabed not yet swept);
 - ``inducing_inside``: share of inducing points inside the area's bounding box;
 - ``lengthscale_m``, ``prior_sigma_m``, ``noise_sigma_m``: the learned hyperparameters in metres.
 
@@ -60,13 +64,17 @@ FAR_M = 30.0
 BEAM_DISTANCE_BANDS_M = (0.0, 1.0, 5.0, 20.0, math.inf)
 """Edges of the distance bands (m) of :meth:`GroundTruthEvaluator.by_beam_distance`: on the
 swath (a beam in the cell or the next), narrow gaps, wide gaps, unseen seabed."""
+SWEPT_M = BEAM_DISTANCE_BANDS_M[1]
+"""A cell nearer than this to a beam is swept seabed (the first band)."""
+UNTRAINED_SPLIT = {"rmse_swept_m": math.nan, "gap_error_share": math.nan}
+"""The error split of the first row, whose RMSE is the paper's prior map's, not the map's."""
 
 DIAGNOSTIC_FIELDS = ("inducing_inside", "lengthscale_m", "prior_sigma_m", "noise_sigma_m")
 """What :meth:`~bathyplan.map.base.MapModel.diagnostics` may give (NaN where it does not)."""
 
 METRIC_FIELDS = ("distance_m", "time_s", "beams", "rmse_m", "coverage", "mean_sigma_m",
                  "train_steps", "within_2sigma", "sigma_near_m", "sigma_far_m",
-                 *DIAGNOSTIC_FIELDS)
+                 "rmse_swept_m", "gap_error_share", *DIAGNOSTIC_FIELDS)
 _FORMATS = {"distance_m": "%.3f", "time_s": "%.3f", "beams": "%d", "train_steps": "%d"}
 
 
@@ -212,7 +220,13 @@ class GroundTruthEvaluator:
         error = mean - self.truth
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
-        near = far = np.nan
+        near = far = swept_rmse = gap_share = np.nan
+        if beams is not None and beams.hit.any():
+            squared = error**2
+            swept = beams(self.x, self.y) < SWEPT_M
+            if swept.any():
+                swept_rmse = float(np.sqrt(np.mean(squared[swept])))
+            gap_share = float(squared[~swept].sum() / max(float(squared.sum()), 1e-300))
         if beams is not None:
             distance_to_beams = beams(x, y)
             close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
@@ -221,7 +235,8 @@ class GroundTruthEvaluator:
         within = np.abs(error[self.sigma_cells]) <= 2.0 * total_std
         return {"rmse_m": float(np.sqrt(np.mean(error**2))), "mean_sigma_m": float(np.mean(std)),
                 "within_2sigma": float(np.mean(within)),
-                "sigma_near_m": near, "sigma_far_m": far, **diagnostics}
+                "sigma_near_m": near, "sigma_far_m": far, "rmse_swept_m": swept_rmse,
+                "gap_error_share": gap_share, **diagnostics}
 
     def by_beam_distance(self, online_map: MapModel, beams: BeamDistance
                          ) -> list[dict[str, float | None]]:
@@ -272,6 +287,8 @@ class MetricRow:
     within_2sigma: float
     sigma_near_m: float
     sigma_far_m: float
+    rmse_swept_m: float
+    gap_error_share: float
     inducing_inside: float
     lengthscale_m: float
     prior_sigma_m: float
@@ -336,7 +353,8 @@ class SurveyMapper:
     def _record(self, distance: float, time: float, beams: int, coverage: float) -> None:
         scores = self.evaluate(self.map, self.beam_distance)
         if not self.rows and self.map.first_beams_mean is not None:
-            scores["rmse_m"] = self.evaluate.reference_rmse(self.map.first_beams_mean)
+            scores.update(rmse_m=self.evaluate.reference_rmse(self.map.first_beams_mean),
+                          **UNTRAINED_SPLIT)
         self.rows.append(MetricRow(distance_m=distance, time_s=time, beams=beams,
                                    coverage=coverage, train_steps=self.map.steps, **scores))
         if self.checkpoint_dir is not None and self.metrics.save_checkpoints:
