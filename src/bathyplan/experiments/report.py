@@ -204,6 +204,13 @@ def _split_at(run: dict, index: int) -> tuple[float, float, float, float]:
             float(m["rmse_swept_m"][index]), float(m["gap_error_share"][index]))
 
 
+def _split_cells(mean: np.ndarray) -> list[str]:
+    """The four cells of a mean :func:`_split_at`: coverage, RMSE, swept RMSE, gaps' share."""
+    coverage, rmse, swept, gaps = (float(v) for v in mean)
+    return [f"{100 * coverage:.1f} %", _number(rmse, 3), _number(swept, 3),
+            f"{100 * gaps:.0f} %"]
+
+
 def error_split_table(runs: dict[tuple[str, str], list[dict]], scenario: str) -> list[str]:
     """Markdown rows: per planner, the error split (:func:`_split_at`, means over the runs) at
     half the lawn-mower's length and at each run's first checkpoint at the level. Runs whose
@@ -225,15 +232,11 @@ def error_split_table(runs: dict[tuple[str, str], list[dict]], scenario: str) ->
             k = first_at_level(run["metrics"], value_for_run(level, run))
             if k is not None:
                 reached.append((float(distance[k]), *_split_at(run, k)))
-
-        def cells(rows: list[tuple[float, ...]], first: int) -> list[str]:
-            mean = np.nanmean(np.array(rows), axis=0) if rows else [np.nan] * (first + 4)
-            return [f"{100 * mean[first]:.1f} %", _number(mean[first + 1], 3),
-                    _number(mean[first + 2], 3), f"{100 * mean[first + 3]:.0f} %"]
-
-        at_level = ([_number(np.mean([r[0] for r in reached]), 0), *cells(reached, 1)]
-                    if reached else ["never"] + ["—"] * 4)
-        lines.append(f"| {planner} | {len(split)} | " + " | ".join(cells(half, 0)) + " | "
+        at_half = _split_cells(np.nanmean(np.array(half), axis=0))
+        at_level = (["never"] + ["—"] * 4 if not reached else
+                    [_number(float(np.mean([r[0] for r in reached])), 0),
+                     *_split_cells(np.nanmean(np.array(reached), axis=0)[1:])])
+        lines.append(f"| {planner} | {len(split)} | " + " | ".join(at_half) + " | "
                      f"{len(reached)} | " + " | ".join(at_level) + " |")
     if not lines:
         return []
