@@ -13,7 +13,6 @@ from bathyplan.errors import ConfigError, DataError
 from bathyplan.registry import make_map
 from bathyplan.survey.mapping import (
     METRIC_FIELDS,
-    UNTRAINED_SPLIT,
     BeamDistance,
     GroundTruthEvaluator,
     read_metrics,
@@ -97,8 +96,7 @@ def evaluate_run(run_dir: Path, stride: int = 1, every: int = 1, out: Path | Non
             added, beams = max(added, count), seen
         scores = evaluator(online_map, beams)
         if distance == 0.0 and online_map.first_beams_mean is not None:
-            scores.update(rmse_m=evaluator.reference_rmse(online_map.first_beams_mean),
-                          **UNTRAINED_SPLIT)
+            scores = evaluator.as_prior_map(scores, online_map.first_beams_mean)
         if beams is None:
             scores["sigma_near_m"] = original.get("sigma_near_m", np.full(k + 1, np.nan))[k]
             scores["sigma_far_m"] = original.get("sigma_far_m", np.full(k + 1, np.nan))[k]

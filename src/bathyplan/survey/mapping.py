@@ -66,8 +66,6 @@ BEAM_DISTANCE_BANDS_M = (0.0, 1.0, 5.0, 20.0, math.inf)
 swath (a beam in the cell or the next), narrow gaps, wide gaps, unseen seabed."""
 SWEPT_M = BEAM_DISTANCE_BANDS_M[1]
 """A cell nearer than this to a beam is swept seabed (the first band)."""
-UNTRAINED_SPLIT = {"rmse_swept_m": math.nan, "gap_error_share": math.nan}
-"""The error split of the first row, whose RMSE is the paper's prior map's, not the map's."""
 
 DIAGNOSTIC_FIELDS = ("inducing_inside", "lengthscale_m", "prior_sigma_m", "noise_sigma_m")
 """What :meth:`~bathyplan.map.base.MapModel.diagnostics` may give (NaN where it does not)."""
@@ -205,6 +203,13 @@ class GroundTruthEvaluator:
         """RMSE of the constant map at ``constant`` m (the paper's prior map)."""
         return float(np.sqrt(np.mean((constant - self.truth) ** 2)))
 
+    def as_prior_map(self, scores: dict[str, float], constant: float) -> dict[str, float]:
+        """The first checkpoint's ``scores``: the RMSE of the paper's prior map (the constant
+        ``constant`` m, :meth:`reference_rmse`), and no error split, which would be the
+        untrained map's."""
+        return {**scores, "rmse_m": self.reference_rmse(constant), "rmse_swept_m": math.nan,
+                "gap_error_share": math.nan}
+
     def __call__(self, online_map: MapModel, beams: BeamDistance | None = None
                  ) -> dict[str, float]:
         """RMSE and the uncertainty diagnostics (see the module docstring).
@@ -221,14 +226,15 @@ class GroundTruthEvaluator:
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
         near = far = swept_rmse = gap_share = np.nan
-        if beams is not None and beams.hit.any():
-            squared = error**2
-            swept = beams(self.x, self.y) < SWEPT_M
-            if swept.any():
-                swept_rmse = float(np.sqrt(np.mean(squared[swept])))
-            gap_share = float(squared[~swept].sum() / max(float(squared.sum()), 1e-300))
         if beams is not None:
-            distance_to_beams = beams(x, y)
+            distance = beams(self.x, self.y)
+            if beams.hit.any():
+                squared = error**2
+                swept = distance < SWEPT_M
+                if swept.any():
+                    swept_rmse = float(np.sqrt(np.mean(squared[swept])))
+                gap_share = float(squared[~swept].sum() / max(float(squared.sum()), 1e-300))
+            distance_to_beams = distance[self.sigma_cells]
             close, distant = distance_to_beams <= NEAR_M, distance_to_beams > FAR_M
             near = float(np.median(std[close])) if close.any() else np.nan
             far = float(np.median(std[distant])) if distant.any() else np.nan
@@ -353,8 +359,7 @@ class SurveyMapper:
     def _record(self, distance: float, time: float, beams: int, coverage: float) -> None:
         scores = self.evaluate(self.map, self.beam_distance)
         if not self.rows and self.map.first_beams_mean is not None:
-            scores.update(rmse_m=self.evaluate.reference_rmse(self.map.first_beams_mean),
-                          **UNTRAINED_SPLIT)
+            scores = self.evaluate.as_prior_map(scores, self.map.first_beams_mean)
         self.rows.append(MetricRow(distance_m=distance, time_s=time, beams=beams,
                                    coverage=coverage, train_steps=self.map.steps, **scores))
         if self.checkpoint_dir is not None and self.metrics.save_checkpoints:
