@@ -406,12 +406,12 @@ def lawnmower_levels(lawnmower: list[dict], per_seed: bool) -> tuple[PerRun, Per
 
 
 def plan_times(plans: list[dict], key: str = "total_s") -> list[float]:
-    """``timing[key]`` of the plans that timed it and planned: less the initial plan and the
-    endgame plans that ran neither the tree nor the UCB optimum (the tour's own trigger skips
-    both; t_r is the time of the planner's optimisation, and counting those plans would lower
-    its median by the share of the survey the tour flies)."""
+    """``timing[key]`` of the plans that timed it and planned: less the initial plan, the
+    perimeter opening and the endgame plans that ran neither the tree nor the UCB optimum (the
+    tour's own trigger skips both; t_r is the time of the planner's optimisation, and counting
+    those plans would lower its median by the share of the survey the tour flies)."""
     return [p["timing"][key] for p in plans
-            if p.get("outcome") != "initial" and key in p.get("timing", {})
+            if p.get("outcome") not in ("initial", "opening") and key in p.get("timing", {})
             and not _skipped_optimisation(p)]
 
 

@@ -62,6 +62,7 @@ from bathyplan.planners.failsafe import (
     describe,
 )
 from bathyplan.planners.heading import optimise_heading
+from bathyplan.planners.opening import opening_path
 from bathyplan.planners.settings import BOConfig
 from bathyplan.planners.swept import SweptCells, effective_sigma
 from bathyplan.planners.tree import Expansion, Node, TreeSearch
@@ -116,7 +117,11 @@ class _BOPlanner:
     use_tree = False
 
     def __init__(self, area: SurveyArea, swath: SwathModel, turning_radius: float,
-                 config: BOConfig | None = None, seed: int = 0) -> None:
+                 config: BOConfig | None = None, seed: int = 0,
+                 opening_inset: float | None = None) -> None:
+        """``opening_inset``: the perimeter opening's inset, m (``[bo] opening``; half
+        the swath at the chart's shallowest depth, which the registry takes); without it
+        there is no opening."""
         self.area = area
         self.swath = swath
         self.turning_radius = turning_radius
@@ -146,6 +151,7 @@ class _BOPlanner:
         self._endgame_tries: list[tuple[float, float]] = []  # every gap an endgame plan chose
         self._endgame_current: tuple[float, float] | None = None  # the one this plan flies to
         self._endgame_flying: tuple[float, float] | None = None  # the one the last plan did
+        self._opening_inset = opening_inset if self.config.opening == "perimeter" else None
 
     def _update_swept(self, context: PlanningContext) -> None:
         """Add the beams recorded since the last plan to the coverage belief."""
@@ -259,6 +265,21 @@ class _BOPlanner:
                            "heading": round(path.end.yaw, 5), "tree_nodes": 0,
                            "layers": {}, "timing": {"total_s": 0.0}})
 
+    def _opening_plan(self, context: PlanningContext, inset: float) -> Plan | None:
+        """The perimeter opening (:mod:`bathyplan.planners.opening`), or ``None`` where the
+        round does not fit the budget."""
+        t0 = time.perf_counter()
+        path = opening_path(self.area, inset, self.turning_radius, context.start,
+                            context.remaining_budget)
+        if path is None:
+            return None
+        return Plan(path, {"planner": self.name, "outcome": "opening",
+                           "viewpoint": [round(path.end.x, 3), round(path.end.y, 3)],
+                           "heading": round(path.end.yaw, 5), "tree_nodes": 0, "layers": {},
+                           "opening": {"inset_m": round(inset, 3),
+                                       "length_m": round(path.length, 3)},
+                           "timing": {"total_s": round(time.perf_counter() - t0, 4)}})
+
     def nominal_length(self, start: Pose) -> None:
         """Unknown in advance: it plans as it goes."""
         return None
@@ -276,6 +297,11 @@ class _BOPlanner:
 
     def _plan(self, context: PlanningContext) -> Plan:
         self._update_swept(context)
+        if self._opening_inset is not None:
+            opening = self._opening_plan(context, self._opening_inset)
+            self._opening_inset = None  # one round, first or never
+            if opening is not None:
+                return opening
         posterior = context.map
         if posterior is None:
             return self._initial_plan(context)

@@ -19,6 +19,7 @@ ENDGAME_ORDERS = ("nearest", "worth")
 """The endgame tour's order: the nearest gap next, or the gap of most area per metre of the leg."""
 
 ENDGAME_LENGTHS = ("ordered", "nearest")
+OPENINGS = ("none", "perimeter")
 """Which tour's length the endgame's triggers weigh against the budget: the tour in
 ``endgame_order`` (as it would be flown), or the nearest-neighbour tour (the shortest the greedy
 tour finds: what closing every gap costs at least)."""
@@ -110,6 +111,11 @@ class BOConfig:
             the ordered tour zig-zags, so ``ordered`` starts the endgame earlier than the gaps
             need; ``nearest`` separates when the gaps need the budget from which gap goes
             first. The same with ``endgame_order = "nearest"``.
+        opening: ``none`` (the default) or ``perimeter``: before anything else the planner flies
+            once round the area, inset by half the swath at the chart's shallowest depth, so the
+            strip along the edge, where the map would extrapolate from one side, is swept first
+            (outcome ``opening``; only where the round is at most half the budget;
+            :mod:`bathyplan.planners.opening`, docs/design.md, "The perimeter opening").
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
@@ -160,6 +166,7 @@ class BOConfig:
     endgame_margin: float = 1.5
     endgame_order: str = "worth"
     endgame_length: str = "ordered"
+    opening: str = "none"
     heading_initial: int = 6
     heading_iterations: int = 6
     heading_beta: float = 4.0
@@ -193,7 +200,7 @@ class BOConfig:
                               f"of coverage_cell ({self.coverage_cell})")
         for name, choices in (("mean_term", MEAN_TERMS), ("frontier_in_batch", FRONTIER_IN_BATCH),
                               ("unswept_sigma", UNSWEPT_SIGMAS), ("endgame_order", ENDGAME_ORDERS),
-                              ("endgame_length", ENDGAME_LENGTHS)):
+                              ("endgame_length", ENDGAME_LENGTHS), ("opening", OPENINGS)):
             if getattr(self, name) not in choices:
                 raise ConfigError(f"BOConfig.{name} must be one of {choices}, got "
                                   f"{getattr(self, name)!r}")
