@@ -221,9 +221,10 @@ def test_where_each_seed_draws_its_own_seabed_each_run_meets_its_own_seeds_lawnm
     assert np.isnan(distance_to_finish(informative[2]["metrics"], shared_level))
 
 
-def test_plan_times_leave_out_the_initial_plan_and_the_endgame_plans_that_did_not_plan():
+def test_plan_times_leave_out_the_initial_plan_the_opening_and_the_endgame_plans_that_did_not_plan():
     plans = [
         {"outcome": "initial", "timing": {"total_s": 0.0}},
+        {"outcome": "opening", "layers": {}, "timing": {"total_s": 0.001}},  # the round
         {"outcome": "full tree", "layers": {"myopic": "ok", "tree": "ok"},
          "timing": {"total_s": 1.2}},
         # the tour's own trigger: neither the UCB optimum nor the tree ran

@@ -498,7 +498,7 @@ def test_the_endgame_can_weigh_the_nearest_tour_while_flying_the_gaps_by_worth()
 
 @pytest.mark.parametrize("change", [{"endgame_margin": 0.5}, {"endgame_gap": 0.0},
                                     {"endgame_order": "largest"},
-                                    {"endgame_length": "shortest"}])
+                                    {"endgame_length": "shortest"}, {"opening": "spiral"}])
 def test_endgame_settings_are_checked(change):
     with pytest.raises(ConfigError):
         BOConfig(**change)
