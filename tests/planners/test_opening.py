@@ -6,6 +6,7 @@ import pytest
 from shapely.geometry import LineString
 
 from bathyplan.config import RunConfig
+from bathyplan.errors import ConfigError
 from bathyplan.planners import bo
 from bathyplan.planners.base import PlanningContext
 from bathyplan.planners.lawnmower import line_spacing
@@ -84,6 +85,12 @@ def test_without_the_setting_or_the_budget_the_planner_plans_as_before():
         context = PlanningContext(start=Pose(0.0, 0.0, math.pi / 2), area=AREA, distance=0.0,
                                   time=0.0, remaining_budget=budget)
         assert planner.plan(context).record["outcome"] == "initial"
+
+
+def test_the_opening_without_an_inset_is_refused():
+    config = dataclasses.replace(BOConfig(), opening="perimeter")
+    with pytest.raises(ConfigError, match="opening_inset"):
+        bo.NonMyopicPlanner(AREA, bo.SwathModel(FanSwath(-1.0, 1.0)), 8.0, config)
 
 
 def test_the_registry_insets_the_round_by_half_the_swath_at_the_shallowest_depth():

@@ -50,6 +50,7 @@ import numpy as np
 import torch
 from scipy.ndimage import uniform_filter
 
+from bathyplan.errors import ConfigError
 from bathyplan.map.base import MapPosterior, standardised_mean
 from bathyplan.map.posterior import PointSet, SparsePosterior
 from bathyplan.planners.acquisition import UCBProblem, optimise_qucb_together, optimise_ucb
@@ -119,9 +120,14 @@ class _BOPlanner:
     def __init__(self, area: SurveyArea, swath: SwathModel, turning_radius: float,
                  config: BOConfig | None = None, seed: int = 0,
                  opening_inset: float | None = None) -> None:
-        """``opening_inset``: the perimeter opening's inset, m (``[bo] opening``; half
-        the swath at the chart's shallowest depth, which the registry takes); without it
-        there is no opening."""
+        """``opening_inset``: the perimeter opening's inset, m, needed by ``[bo] opening =
+        "perimeter"`` (the registry gives half the swath at the chart's shallowest depth).
+
+        Raises:
+            ConfigError: the opening is asked for without an inset.
+        """
+        if config is not None and config.opening == "perimeter" and opening_inset is None:
+            raise ConfigError("[bo] opening = 'perimeter' needs the planner's opening_inset")
         self.area = area
         self.swath = swath
         self.turning_radius = turning_radius
