@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Point
 
 from bathyplan.config import RunConfig
 from bathyplan.errors import ConfigError
@@ -35,6 +35,16 @@ def test_the_round_keeps_the_inset_from_every_side_and_closes_on_itself():
     # Each side is cut back from its corners by the turn's tangent length (a right angle: r).
     assert (round_[0].x, round_[0].y) == pytest.approx((10.0, 18.0))
     assert (round_[1].x, round_[1].y) == pytest.approx((10.0, 282.0))
+
+
+def test_an_l_shaped_area_gets_a_round_of_six_sides_inside_it():
+    area = SurveyArea(((0, 0), (200, 0), (200, 100), (100, 100), (100, 300), (0, 300)))
+    round_ = perimeter_round(area, 10.0, 8.0, Pose(0.0, 0.0, math.pi / 2))
+    assert round_ is not None and len(round_) == 2 * 6 + 1
+    for pose in round_:
+        point = Point(pose.x, pose.y)
+        assert area.polygon.contains(point)
+        assert area.polygon.exterior.distance(point) >= 10.0 - 1e-9
 
 
 def test_the_round_starts_at_the_nearest_corner_in_the_direction_of_the_heading():
