@@ -3,24 +3,15 @@ nearest beam, in the 10 m strip along the area's edge and inside it.
 
     python edge_by_distance.py RUN [RUN ...]
 """
-import sys, numpy as np
+import sys
 from pathlib import Path
-from bathyplan.registry import make_map
-from bathyplan.survey.evaluate import checkpoint_files, load_run_scenario, _beam_positions
-from bathyplan.survey.mapping import GroundTruthEvaluator, BeamDistance, read_metrics
+
+import numpy as np
+
+from edge_split import at_checkpoint
+
 for run in map(Path, sys.argv[1:]):
-    sc, cfg = load_run_scenario(run)
-    ev = GroundTruthEvaluator(sc, 2)
-    x0, y0, x1, y1 = sc.area.bounds
-    edge = np.minimum.reduce([ev.x - x0, x1 - ev.x, ev.y - y0, y1 - ev.y])
-    met = read_metrics(run / "metrics.csv")
-    cps = checkpoint_files(run); xy = _beam_positions(run)
-    d, path = min(cps, key=lambda c: abs(c[0] - 0.5 * cps[-1][0]))
-    k = int(np.argmin(np.abs(met["distance_m"] - d)))
-    bd = BeamDistance(sc); bd.add(*xy[:, : int(met["beams"][k])])
-    dist = bd(ev.x, ev.y)
-    m = make_map(sc, cfg); m.load(path)
-    mean, std = m.predict(ev.x, ev.y)
+    d, ev, edge, dist, mean, std = at_checkpoint(run, 0.5)
     sq = (mean - ev.truth) ** 2
     print(run.parent.parent.name, run.name, f"@{d:.0f} m")
     for lo, hi in ((1, 5), (5, 10), (10, 20), (20, 1e9)):
