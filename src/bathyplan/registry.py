@@ -40,7 +40,8 @@ from bathyplan.map.base import MapModel
 from bathyplan.planners.adaptive import AdaptiveLinePlanner
 from bathyplan.planners.base import Planner
 from bathyplan.planners.bo import MyopicPlanner, NonMyopicPlanner
-from bathyplan.planners.lawnmower import LawnmowerPlanner, line_spacing
+from bathyplan.planners.lawnmower import LawnmowerPlanner
+from bathyplan.planners.opening import opening_inset
 from bathyplan.planners.value import SwathModel
 from bathyplan.survey.mapping import scenario_map
 from bathyplan.world.scenarios import Scenario
@@ -164,10 +165,8 @@ _adaptive.settings_sections = ("lawnmower",)  # type: ignore[attr-defined]
 def _bo(kind: type[MyopicPlanner] | type[NonMyopicPlanner]) -> PlannerFactory:
     def factory(scenario: Scenario, config: RunConfig) -> Planner:
         geometry = swath_geometry(scenario, config)
-        # The perimeter opening's inset: half the swath at the chart's shallowest depth, so
-        # the swath's outer edge reaches the boundary everywhere.
-        inset = 0.5 * line_spacing(scenario.bathymetry, scenario.area, geometry, 0.0) \
-            if config.bo.opening != "none" else None
+        inset = opening_inset(scenario.bathymetry, scenario.area, geometry) \
+            if kind.opening_for(config.bo) == "perimeter" else None
         return kind(scenario.area, SwathModel(geometry), config.vehicle.turning_radius,
                     config.bo, seed=config.survey.seed, opening_inset=inset)
     factory.needs_map = True  # type: ignore[attr-defined]

@@ -26,10 +26,11 @@ from bathyplan.world.sonar import Beams, BeamStore, FanSwath, SonarConfig
 from bathyplan.world.vehicle import DubinsPath
 
 # The tree's and the fail-safes' tests. On these 300 m surveys of `synthetic` the endgame (on by
-# default) would fly every plan from the first; its own tests turn it on.
+# default) would fly every plan from the first; its own tests turn it on. The non-myopic
+# planner's perimeter opening has its own tests (test_opening.py).
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,
                    heading_initial=4, heading_iterations=2, rollout_samples=16, value_across=6,
-                   horizon_radius=50.0, endgame=False)
+                   horizon_radius=50.0, endgame=False, opening="none")
 
 
 def _config(**survey):

@@ -88,7 +88,7 @@ def test_the_planner_flies_the_round_first_and_once():
 
 
 def test_without_the_setting_or_the_budget_the_planner_plans_as_before():
-    for config, budget in ((BOConfig(), 5000.0),
+    for config, budget in ((dataclasses.replace(BOConfig(), opening="none"), 5000.0),
                            (dataclasses.replace(BOConfig(), opening="perimeter"), 100.0)):
         planner = bo.NonMyopicPlanner(AREA, bo.SwathModel(FanSwath(-1.0, 1.0)), 8.0, config,
                                       opening_inset=10.0)
@@ -98,9 +98,21 @@ def test_without_the_setting_or_the_budget_the_planner_plans_as_before():
 
 
 def test_the_opening_without_an_inset_is_refused():
-    config = dataclasses.replace(BOConfig(), opening="perimeter")
-    with pytest.raises(ConfigError, match="opening_inset"):
-        bo.NonMyopicPlanner(AREA, bo.SwathModel(FanSwath(-1.0, 1.0)), 8.0, config)
+    swath = bo.SwathModel(FanSwath(-1.0, 1.0))
+    for config in (BOConfig(), dataclasses.replace(BOConfig(), opening="perimeter")):
+        with pytest.raises(ConfigError, match="opening_inset"):
+            bo.NonMyopicPlanner(AREA, swath, 8.0, config)
+    bo.MyopicPlanner(AREA, swath, 8.0, BOConfig())  # flies no round by default
+    bo.NonMyopicPlanner(AREA, swath, 8.0, dataclasses.replace(BOConfig(), opening="none"))
+
+
+def test_auto_is_the_round_for_the_non_myopic_planner_and_none_for_the_myopic():
+    assert BOConfig().opening == "auto"
+    assert bo.NonMyopicPlanner.opening_for(BOConfig()) == "perimeter"
+    assert bo.MyopicPlanner.opening_for(BOConfig()) == "none"
+    for planner in (bo.MyopicPlanner, bo.NonMyopicPlanner):
+        for chosen in ("none", "perimeter"):
+            assert planner.opening_for(dataclasses.replace(BOConfig(), opening=chosen)) == chosen
 
 
 def test_the_registry_insets_the_round_by_half_the_swath_at_the_shallowest_depth():
@@ -110,4 +122,8 @@ def test_the_registry_insets_the_round_by_half_the_swath_at_the_shallowest_depth
     expected = 0.5 * line_spacing(scenario.bathymetry, scenario.area,
                                   swath_geometry(scenario, config), 0.0)
     assert planner._opening_inset == pytest.approx(expected)
-    assert make_planner("nonmyopic", scenario, RunConfig())._opening_inset is None
+    assert make_planner("nonmyopic", scenario, RunConfig())._opening_inset == \
+        pytest.approx(expected)
+    assert make_planner("myopic", scenario, RunConfig())._opening_inset is None
+    assert make_planner("nonmyopic", scenario,
+                        RunConfig().replace("bo", opening="none"))._opening_inset is None

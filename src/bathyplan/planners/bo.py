@@ -116,18 +116,24 @@ class _BOPlanner:
     name = "bo"
     needs_map = True
     use_tree = False
+    default_opening = "none"
+    """What ``[bo] opening = "auto"`` means for this planner."""
 
     def __init__(self, area: SurveyArea, swath: SwathModel, turning_radius: float,
                  config: BOConfig | None = None, seed: int = 0,
                  opening_inset: float | None = None) -> None:
-        """``opening_inset``: the perimeter opening's inset, m, needed by ``[bo] opening =
-        "perimeter"`` (the registry gives half the swath at the chart's shallowest depth).
+        """``opening_inset``: the perimeter opening's inset, m, needed where the planner flies
+        the opening (:meth:`opening_for`; :func:`bathyplan.planners.opening.opening_inset`
+        gives it, as the registry does).
 
         Raises:
-            ConfigError: the opening is asked for without an inset.
+            ConfigError: the opening is to be flown and no inset is given.
         """
-        if config is not None and config.opening == "perimeter" and opening_inset is None:
-            raise ConfigError("[bo] opening = 'perimeter' needs the planner's opening_inset")
+        self.opening = self.opening_for(config or BOConfig())
+        if self.opening == "perimeter" and opening_inset is None:
+            raise ConfigError(f"the {self.name} planner flies the perimeter opening ([bo] "
+                              f"opening = {(config or BOConfig()).opening!r}) and needs its "
+                              "opening_inset; give one, or set [bo] opening = 'none'")
         self.area = area
         self.swath = swath
         self.turning_radius = turning_radius
@@ -157,7 +163,13 @@ class _BOPlanner:
         self._endgame_tries: list[tuple[float, float]] = []  # every gap an endgame plan chose
         self._endgame_current: tuple[float, float] | None = None  # the one this plan flies to
         self._endgame_flying: tuple[float, float] | None = None  # the one the last plan did
-        self._opening_inset = opening_inset if self.config.opening == "perimeter" else None
+        self._opening_inset = opening_inset if self.opening == "perimeter" else None
+
+    @classmethod
+    def opening_for(cls, config: BOConfig) -> str:
+        """The opening this planner flies under ``config``: ``config.opening``, or the
+        planner's ``default_opening`` where that is ``auto``."""
+        return cls.default_opening if config.opening == "auto" else config.opening
 
     def _update_swept(self, context: PlanningContext) -> None:
         """Add the beams recorded since the last plan to the coverage belief."""
@@ -657,3 +669,4 @@ class NonMyopicPlanner(_BOPlanner):
 
     name = "nonmyopic"
     use_tree = True
+    default_opening = "perimeter"  # campaign-v20 (docs/design.md, "The perimeter opening")

@@ -22,8 +22,21 @@ import math
 
 import numpy as np
 
+from bathyplan.planners.lawnmower import line_spacing
 from bathyplan.world.area import SurveyArea
+from bathyplan.world.bathymetry import Bathymetry
+from bathyplan.world.sonar import SwathGeometry
 from bathyplan.world.vehicle import DubinsPath, Pose
+
+
+def opening_inset(bathymetry: Bathymetry, area: SurveyArea, swath: SwathGeometry) -> float:
+    """The round's inset from the boundary, m: half the swath at the chart's shallowest depth
+    in the area, so the swath's outer edge reaches the boundary everywhere.
+
+    Raises:
+        ConfigError: the seabed reaches the vehicle's depth.
+    """
+    return 0.5 * line_spacing(bathymetry, area, swath, 0.0)
 
 
 def perimeter_round(area: SurveyArea, inset: float, turning_radius: float,

@@ -19,10 +19,13 @@ ENDGAME_ORDERS = ("nearest", "worth")
 """The endgame tour's order: the nearest gap next, or the gap of most area per metre of the leg."""
 
 ENDGAME_LENGTHS = ("ordered", "nearest")
-OPENINGS = ("none", "perimeter")
 """Which tour's length the endgame's triggers weigh against the budget: the tour in
 ``endgame_order`` (as it would be flown), or the nearest-neighbour tour (the shortest the greedy
 tour finds: what closing every gap costs at least)."""
+
+OPENINGS = ("auto", "none", "perimeter")
+"""What a planner flies before its first informative plan: its own default (``auto``), nothing,
+or one round of the area inset by half a swath (:mod:`bathyplan.planners.opening`)."""
 
 UNSWEPT_SIGMAS = ("relief", "unseen", "slope")
 """What seabed no beam has reached is valued at: unseen seabed, more beside steep seabed
@@ -111,11 +114,14 @@ class BOConfig:
             the ordered tour zig-zags, so ``ordered`` starts the endgame earlier than the gaps
             need; ``nearest`` separates when the gaps need the budget from which gap goes
             first. The same with ``endgame_order = "nearest"``.
-        opening: ``none`` (the default) or ``perimeter``: before anything else the planner flies
-            once round the area, inset by half the swath at the chart's shallowest depth, so the
-            strip along the edge, where the map would extrapolate from one side, is swept first
-            (outcome ``opening``; only where the round is at most half the budget;
-            :mod:`bathyplan.planners.opening`, docs/design.md, "The perimeter opening").
+        opening: ``perimeter``: before anything else the planner flies once round the area,
+            inset by half the swath at the chart's shallowest depth, so the strip along the
+            edge, where the map would extrapolate from one side, is swept first (outcome
+            ``opening``; only where the round is at most half the budget;
+            :mod:`bathyplan.planners.opening`, docs/design.md, "The perimeter opening");
+            ``none``: no round; ``auto`` (the default): the planner's own, ``perimeter`` for
+            the non-myopic planner (campaign-v20) and ``none`` for the myopic one, which no
+            campaign has flown with the round.
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
@@ -166,7 +172,7 @@ class BOConfig:
     endgame_margin: float = 1.5
     endgame_order: str = "worth"
     endgame_length: str = "ordered"
-    opening: str = "none"
+    opening: str = "auto"
     heading_initial: int = 6
     heading_iterations: int = 6
     heading_beta: float = 4.0
