@@ -18,9 +18,11 @@ from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import SonarConfig
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "replay_run.py"
+# Without the non-myopic planner's round (tests/planners/test_opening.py), so that a session's
+# first plan is the tree's.
 FAST_BO = BOConfig(num_restarts=1, raw_samples=16, maxiter=10, mc_samples=32,
                    heading_initial=4, heading_iterations=2, rollout_samples=16, value_across=6,
-                   horizon_radius=50.0)
+                   horizon_radius=50.0, opening="none")
 
 
 def _example():
