@@ -254,7 +254,9 @@ def main() -> None:
         scenario = load_scenario(args.scenario)
     except BathyplanError as exc:
         parser.error(str(exc))
-    config = RunConfig().replace("survey", budget=args.warmup)
+    # The planners time the tree on the warm-up's map: the round (the non-myopic default
+    # opening, a fixed path with no search) would be the first plan of each.
+    config = RunConfig().replace("survey", budget=args.warmup).replace("bo", opening="none")
     online = scenario_map(scenario, MapConfig(device=args.device), seed=0)
     mapper = SurveyMapper(scenario, online, MetricsConfig(interval=1e9, stride=8))
     warmup = run_survey(scenario, LiveSession(scenario.area,

@@ -65,8 +65,10 @@ def check_value_type(where: str, value: Any, expected: Any) -> None:
     raise ConfigError(f"{where} must be {names}, got {value!r}")
 
 
-
-
+def is_run_record(data: dict[str, Any]) -> bool:
+    """Whether TOML ``data`` is a run folder's ``config.toml`` (it names the planner and the
+    scenario's source) rather than a file a user wrote."""
+    return "name" in data.get("planner", {}) and "source" in data.get("scenario", {})
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,21 @@ class RunConfig:
             section = dataclasses.asdict(getattr(self, f.name))
             out[f.name] = {k: v for k, v in section.items() if v is not None}
         return out
+
+    @classmethod
+    def settings_left_out(cls, data: dict[str, Any]) -> list[str]:
+        """``section.key`` of every setting with a value by default that ``data`` does not set.
+
+        A run folder's ``config.toml`` records every such setting, so in a run's record these
+        are the settings added after the run was made: given back as ``--config`` they take
+        today's defaults, which the run did not have.
+        """
+        left_out = []
+        for name, values in cls().to_dict().items():
+            given = data.get(name, {})
+            left_out += [f"{name}.{key}" for key in values
+                         if not isinstance(given, dict) or key not in given]
+        return left_out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunConfig:

@@ -43,6 +43,22 @@ def test_survey_writes_the_run_folder(tmp_path):
         tuple(v) for v in config["scenario"]["polygon"])
 
 
+def test_a_run_record_older_than_a_setting_is_given_back_with_a_note(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["survey", "--scenario", "synthetic", "--budget", "60", "--out", str(out),
+                 *FAST]) == 0
+    record = (out / "config.toml").read_text()
+    capsys.readouterr()
+    assert main(["survey", "--config", str(out / "config.toml"), "--out", str(tmp_path / "a"),
+                 *FAST]) == 0
+    assert "note:" not in capsys.readouterr().err
+    older = tmp_path / "older.toml"
+    older.write_text(record.replace('opening = "auto"\n', ""))
+    assert main(["survey", "--config", str(older), "--out", str(tmp_path / "b"), *FAST]) == 0
+    err = capsys.readouterr().err
+    assert "made before these settings existed: bo.opening;" in err
+
+
 def test_user_bathymetry_with_polygon_area_and_toml(tmp_path):
     grid = np.full((200, 200), -14.0, dtype=np.float32)
     np.save(tmp_path / "flat.npy", grid)

@@ -14,7 +14,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from bathyplan.config import RunConfig, check_value_type, read_toml
+from bathyplan.config import RunConfig, check_value_type, is_run_record, read_toml
 from bathyplan.errors import BathyplanError, ConfigError
 from bathyplan.world import datacache
 from bathyplan.world.area import SurveyArea, parse_area
@@ -229,6 +229,10 @@ def cmd_survey(args: argparse.Namespace) -> int:
 
     file_data = read_toml(args.config) if args.config else {}
     config = _resolve_config(args, file_data)
+    if is_run_record(file_data) and (newer := RunConfig.settings_left_out(file_data)):
+        print(f"bathyplan: note: {args.config} records a run made before these settings "
+              f"existed: {', '.join(newer)}; they take today's defaults, so this run need not "
+              "repeat that one", file=sys.stderr)
     scenario = _resolve_scenario(args, file_data.get("scenario", {}), config.survey.seed)
     planner_name = args.planner or file_data.get("planner", {}).get("name", "lawnmower")
     # Refuses an unknown planner (naming the choices) and a run that makes no physical sense.
