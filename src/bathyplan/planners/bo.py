@@ -129,15 +129,15 @@ class _BOPlanner:
         Raises:
             ConfigError: the opening is to be flown and no inset is given.
         """
-        self.opening = self.opening_for(config or BOConfig())
+        self.config = config or BOConfig()
+        self.opening = self.opening_for(self.config)
         if self.opening == "perimeter" and opening_inset is None:
             raise ConfigError(f"the {self.name} planner flies the perimeter opening ([bo] "
-                              f"opening = {(config or BOConfig()).opening!r}) and needs its "
+                              f"opening = {self.config.opening!r}) and needs its "
                               "opening_inset; give one, or set [bo] opening = 'none'")
         self.area = area
         self.swath = swath
         self.turning_radius = turning_radius
-        self.config = config or BOConfig()
         c = self.config
         self._rng = np.random.default_rng(seed)
         self.exclusion_radius = c.exclusion_turning_radii * turning_radius
