@@ -130,8 +130,8 @@ class _BOPlanner:
             ConfigError: the opening is to be flown and no inset is given.
         """
         self.config = config or BOConfig()
-        self.opening = self.opening_for(self.config)
-        if self.opening == "perimeter" and opening_inset is None:
+        flies_round = self.opening_for(self.config) == "perimeter"
+        if flies_round and opening_inset is None:
             raise ConfigError(f"the {self.name} planner flies the perimeter opening ([bo] "
                               f"opening = {self.config.opening!r}) and needs its "
                               "opening_inset; give one, or set [bo] opening = 'none'")
@@ -163,7 +163,7 @@ class _BOPlanner:
         self._endgame_tries: list[tuple[float, float]] = []  # every gap an endgame plan chose
         self._endgame_current: tuple[float, float] | None = None  # the one this plan flies to
         self._endgame_flying: tuple[float, float] | None = None  # the one the last plan did
-        self._opening_inset = opening_inset if self.opening == "perimeter" else None
+        self._opening_inset = opening_inset if flies_round else None
 
     @classmethod
     def opening_for(cls, config: BOConfig) -> str:
