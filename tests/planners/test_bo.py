@@ -497,8 +497,44 @@ def test_the_endgame_can_weigh_the_nearest_tour_while_flying_the_gaps_by_worth()
     assert "ordered_tour_m" not in infos["ordered"]
 
 
+def test_the_endgame_route_flies_the_gaps_the_budget_reaches_in_the_shortest_order():
+    """Two small gaps near the start and a large one far off. By worth the tour goes to the
+    large gap first; ``endgame_route = "shortest"`` flies first to a near one where the budget
+    reaches all three, and to the large one where it reaches one gap only."""
+    area = SurveyArea.rectangle(0.0, 200.0, 0.0, 200.0)
+    swept = SweptCells.for_area(area, 1.0)
+    xx, yy = np.meshgrid(np.arange(0.5, 200.0), np.arange(0.5, 200.0))
+    keep = np.ones(xx.shape, dtype=bool)
+    for x0, y0, x1, y1 in [(33.0, 33.0, 47.0, 47.0), (63.0, 33.0, 77.0, 47.0),
+                           (140.0, 140.0, 180.0, 180.0)]:
+        keep &= ~((xx >= x0) & (xx < x1) & (yy >= y0) & (yy < y1))
+    swept.add(xx[keep], yy[keep])
+    start = bo.Pose(20.0, 40.0, 0.0)
+    firsts = {}
+    for route in ("ordered", "shortest"):
+        config = dataclasses.replace(FAST_BO, endgame=True, endgame_route=route)
+        planner = bo.MyopicPlanner(area, bo.SwathModel(FanSwath(-1.0, 1.0)), 10.0, config,
+                                   seed=0)
+        tour = planner._gap_tour(swept, start, {})
+        for budget in (2.0 * config.endgame_margin * tour.length, 1.0):
+            context = PlanningContext(start=start, area=area, distance=0.0, time=0.0,
+                                      remaining_budget=budget)
+            info = {}
+            planner._fly_tour(context, tour, info)
+            firsts[route, budget > 1.0] = info["gap"][2]  # the area of the gap flown to
+            if route == "shortest":
+                assert info["route_gaps"] == (3 if budget > 1.0 else 1)
+                assert info["route_m"] <= budget / config.endgame_margin or budget == 1.0
+            else:
+                assert "route_m" not in info
+    large = max(firsts.values())
+    assert firsts["ordered", True] == firsts["ordered", False] == large
+    assert firsts["shortest", False] == large
+    assert firsts["shortest", True] < large
+
+
 @pytest.mark.parametrize("change", [{"endgame_margin": 0.5}, {"endgame_gap": 0.0},
-                                    {"endgame_order": "largest"},
+                                    {"endgame_order": "largest"}, {"endgame_route": "tsp"},
                                     {"endgame_length": "shortest"}, {"opening": "spiral"}])
 def test_endgame_settings_are_checked(change):
     with pytest.raises(ConfigError):

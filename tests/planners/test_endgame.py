@@ -1,9 +1,10 @@
+import itertools
 import math
 
 import numpy as np
 import pytest
 
-from bathyplan.planners.endgame import find_gaps, greedy_tour
+from bathyplan.planners.endgame import budget_route, find_gaps, greedy_tour, route_length, shorten_route
 from bathyplan.planners.swept import SweptCells
 from bathyplan.world.area import SurveyArea
 from bathyplan.world.vehicle import DubinsSpace, Pose
@@ -83,3 +84,44 @@ def test_by_worth_the_tour_takes_a_large_far_gap_before_small_near_ones():
     order, length = greedy_tour(start, points, 10.0, worth)
     assert order[0] == 2
     assert length > 200.0
+
+
+def _zig_zag():
+    """Gaps alternating between two rows 150 m apart: by worth the tour crosses between them
+    at every leg; the short route flies one row, then the other."""
+    points = np.array([[x, 0.0 if k % 2 == 0 else 150.0] for k, x in
+                       enumerate([30.0, 60.0, 90.0, 120.0, 150.0, 180.0])])
+    return Pose(0.0, 0.0, 0.0), points
+
+
+def test_the_route_is_never_longer_than_the_order_it_starts_from_and_finds_the_best_here():
+    start, points = _zig_zag()
+    space = DubinsSpace(10.0)
+    zig = list(range(len(points)))
+    route, length, measured = shorten_route(start, points, zig, 10.0)
+    assert sorted(route) == zig and 0 < measured
+    assert length == pytest.approx(route_length(start, points, route, space))
+    assert length < 0.7 * route_length(start, points, zig, space)
+    best = min(route_length(start, points, list(p), space)
+               for p in itertools.permutations(zig))
+    assert length <= 1.05 * best
+    # A bound on the search is kept, and the route it has by then is still no longer.
+    _cut, cut_length, cut_measured = shorten_route(start, points, zig, 10.0, evaluations=3)
+    assert cut_measured == 3
+    assert cut_length <= route_length(start, points, zig, space) + 1e-9
+
+
+def test_the_budget_route_keeps_the_gaps_the_order_reaches_and_adds_what_still_fits():
+    start, points = _zig_zag()
+    space = DubinsSpace(10.0)
+    ordered = np.arange(len(points))
+    worth = np.ones(len(points))
+    three = route_length(start, points, ordered[:3], space)
+    route, length, _ = budget_route(start, points, 10.0, ordered, worth, three + 1.0)
+    # The first three by the order fit the budget; shortened, the route has room for more.
+    assert {0, 1, 2} <= set(route) and len(route) > 3 and length <= three + 1.0
+    assert length == pytest.approx(route_length(start, points, route, space))
+    # Everything fits a long budget; a budget shorter than any leg still gives the first gap.
+    everything, _, _ = budget_route(start, points, 10.0, ordered, worth, 1e6)
+    assert sorted(everything) == ordered.tolist()
+    assert budget_route(start, points, 10.0, ordered, worth, 1.0)[0] == [0]

@@ -55,7 +55,7 @@ from bathyplan.map.base import MapPosterior, standardised_mean
 from bathyplan.map.posterior import PointSet, SparsePosterior
 from bathyplan.planners.acquisition import UCBProblem, optimise_qucb_together, optimise_ucb
 from bathyplan.planners.base import Plan, PlanningContext
-from bathyplan.planners.endgame import Gap, find_gaps, greedy_tour
+from bathyplan.planners.endgame import Gap, budget_route, find_gaps, greedy_tour
 from bathyplan.planners.failsafe import (
     NUMERICAL_FAILURES,
     OptimiserLog,
@@ -485,7 +485,7 @@ class _BOPlanner:
         if tour is None or self.config.endgame_margin * tour.length < context.remaining_budget:
             return None, tour
         info["trigger"] = "tour"
-        return self._fly_tour(context.start, tour, info), tour
+        return self._fly_tour(context, tour, info), tour
 
     def _endgame_after_edge(self, belief: Belief, context: PlanningContext, tour: _Tour,
                             viewpoint: np.ndarray, heading: float | None,
@@ -505,14 +505,26 @@ class _BOPlanner:
                             < context.remaining_budget - edge.length):
             return None
         info["trigger"] = "after the edge"
-        return self._fly_tour(context.start, tour, info)
+        return self._fly_tour(context, tour, info)
 
-    def _fly_tour(self, start: Pose, tour: _Tour, info: dict[str, Any]) -> np.ndarray:
-        """The viewpoint for the tour's first gap, which becomes the gap being flown to.
+    def _fly_tour(self, context: PlanningContext, tour: _Tour, info: dict[str, Any]
+                  ) -> np.ndarray:
+        """The viewpoint for the tour's first gap (with ``endgame_route = "shortest"``, the
+        first of the route through the gaps the budget reaches), which becomes the gap being
+        flown to.
 
         A gap nearer than the excluded disc is crossed on a straight line of the disc's
         radius, not circled to."""
+        start = context.start
         first = int(tour.order[0])
+        if self.config.endgame_route == "shortest":
+            worth = np.array([g.area for g in tour.gaps])
+            route, length, measured = budget_route(
+                start, tour.points, self.turning_radius, tour.order, worth,
+                context.remaining_budget / self.config.endgame_margin)
+            first = route[0]
+            info.update({"route_m": round(length, 1), "route_gaps": len(route),
+                         "route_evaluations": measured})
         gap, target = tour.gaps[first], tour.points[first]
         self._endgame_current = (gap.x, gap.y)
         self._endgame_tries.append((gap.x, gap.y))

@@ -16,8 +16,18 @@ nearest-neighbour order by Dubins distance (or, with ``endgame_order = "worth"``
 the gap of most area per metre of the leg to it). Once that tour, times a safety margin, is as long
 as the remaining budget, the planner flies the tour instead of the tree.
 
-Written by hand: the tour is a handful of points, for which a nearest-neighbour order is as good
-as a solver's and costs microseconds; no maintained library plans Dubins tours over gaps.
+With ``endgame_route = "shortest"`` the gap flown to next is the first of a shorter route
+(:func:`budget_route`): the gaps the ordered tour reaches within the budget, flown in the
+shortest order a local search finds (2-opt and moves of one gap, by Dubins length), and then
+any other gap that still fits. The order by worth decides which gaps the budget is spent on;
+the route decides the order they are flown in, so no leg crosses swept seabed that a shorter
+route would not (the long transits that the issue's 200 m windows count).
+
+Written by hand: the tour is a handful of points, for which a nearest-neighbour order and a
+local search are as good as a solver's and cost milliseconds; the legs' lengths depend on the
+order (each arrival heading is the bearing from the gap before), which the TSP solvers in
+maintained Python libraries do not model, and no maintained library plans Dubins tours over
+gaps.
 """
 
 from __future__ import annotations
@@ -76,6 +86,29 @@ def find_gaps(swept: SweptCells, min_distance: float) -> list[Gap]:
     return sorted(gaps, key=lambda gap: -gap.area)
 
 
+ROUTE_EVALUATIONS = 4000
+"""Routes the local search of :func:`shorten_route` may measure: a bound on its time (each
+costs one Dubins distance per gap) that keeps a plan's outcome independent of the clock."""
+
+
+def _arrival(pose: Pose, point: np.ndarray) -> Pose:
+    """``point`` reached on the bearing from ``pose``."""
+    x, y = float(point[0]), float(point[1])
+    return Pose(x, y, math.atan2(y - pose.y, x - pose.x))
+
+
+def route_length(start: Pose, points: np.ndarray, order: list[int] | np.ndarray,
+                 space: DubinsSpace) -> float:
+    """Length (m) of the route from ``start`` through ``points`` (k, 2) in ``order``, arriving
+    at each on the bearing from the one before, as :func:`greedy_tour` counts it."""
+    length, pose = 0.0, start
+    for k in order:
+        arrival = _arrival(pose, points[k])
+        length += space.distance(pose, arrival)
+        pose = arrival
+    return length
+
+
 def greedy_tour(start: Pose, points: np.ndarray, turning_radius: float,
                 worth: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """A tour from ``start`` through every point (k, 2), arriving at each on the bearing from
@@ -86,10 +119,7 @@ def greedy_tour(start: Pose, points: np.ndarray, turning_radius: float,
     left = list(range(len(points)))
     order, length, pose = [], 0.0, start
     while left:
-        arrivals = []
-        for k in left:
-            x, y = float(points[k, 0]), float(points[k, 1])
-            arrivals.append(Pose(x, y, math.atan2(y - pose.y, x - pose.x)))
+        arrivals = [_arrival(pose, points[k]) for k in left]
         distances = np.array([space.distance(pose, arrival) for arrival in arrivals])
         if worth is None:
             best = int(np.argmin(distances))
@@ -99,3 +129,81 @@ def greedy_tour(start: Pose, points: np.ndarray, turning_radius: float,
         pose = arrivals[best]
         order.append(left.pop(best))
     return np.array(order, dtype=np.int64), length
+
+
+def _neighbours(order: list[int]) -> list[list[int]]:
+    """The routes one move from ``order``: every segment reversed (2-opt on an open route),
+    then every point moved to every other place."""
+    n = len(order)
+    moves = [order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+             for i in range(n - 1) for j in range(i + 1, n)]
+    for i in range(n):
+        rest = order[:i] + order[i + 1:]
+        moves.extend([*rest[:j], order[i], *rest[j:]] for j in range(n) if j != i)
+    return moves
+
+
+def shorten_route(start: Pose, points: np.ndarray, order: list[int] | np.ndarray,
+                  turning_radius: float, evaluations: int = ROUTE_EVALUATIONS
+                  ) -> tuple[list[int], float, int]:
+    """A route through the same points no longer than ``order``'s: local search by 2-opt
+    (segment reversals) and moves of one point, taking the first shorter neighbour, until
+    none is shorter or ``evaluations`` routes have been measured.
+
+    Returns:
+        (the route's order, its length in m, the routes measured).
+    """
+    space = DubinsSpace(turning_radius)
+    best = [int(k) for k in order]
+    best_length = route_length(start, points, best, space)
+    measured, improved = 0, True
+    while improved and measured < evaluations:
+        improved = False
+        for candidate in _neighbours(best):
+            if measured >= evaluations:
+                break
+            measured += 1
+            length = route_length(start, points, candidate, space)
+            if length < best_length - 1e-6:
+                best, best_length, improved = candidate, length, True
+                break
+    return best, best_length, measured
+
+
+def budget_route(start: Pose, points: np.ndarray, turning_radius: float, ordered: np.ndarray,
+                 worth: np.ndarray, budget: float) -> tuple[list[int], float, int]:
+    """The route the endgame flies: the points of the tour ``ordered`` (k,) that it reaches
+    within ``budget`` m (at least its first), in the shortest order :func:`shorten_route`
+    finds, then, while the route fits the budget, the other point of most ``worth`` (k,) per
+    metre it adds, each put where it adds least and the route shortened again.
+
+    Returns:
+        (the route's order, its length in m, the routes measured).
+    """
+    space = DubinsSpace(turning_radius)
+    priority = [int(k) for k in ordered]
+    taken = 1
+    while taken < len(priority) and route_length(start, points, priority[:taken + 1],
+                                                 space) <= budget:
+        taken += 1
+    route, length, measured = shorten_route(start, points, priority[:taken], turning_radius)
+    left = priority[taken:]
+    while left and measured < ROUTE_EVALUATIONS:
+        best: tuple[float, list[int], int] | None = None
+        for k in left:
+            for place in range(len(route) + 1):
+                candidate = [*route[:place], k, *route[place:]]
+                measured += 1
+                added = route_length(start, points, candidate, space)
+                if added <= budget:
+                    rate = float(worth[k]) / max(added - length, 1e-9)
+                    if best is None or rate > best[0]:
+                        best = (rate, candidate, k)
+        if best is None:
+            break
+        _, grown, k = best
+        left.remove(k)
+        route, length, more = shorten_route(start, points, grown, turning_radius,
+                                            max(ROUTE_EVALUATIONS - measured, 0))
+        measured += more
+    return route, length, measured

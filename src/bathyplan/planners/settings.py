@@ -23,6 +23,11 @@ ENDGAME_LENGTHS = ("ordered", "nearest")
 ``endgame_order`` (as it would be flown), or the nearest-neighbour tour (the shortest the greedy
 tour finds: what closing every gap costs at least)."""
 
+ENDGAME_ROUTES = ("ordered", "shortest")
+"""Which gap the endgame flies to next: the ordered tour's first, or the first of the shortest
+route the local search finds through the gaps the ordered tour reaches within the budget
+(:func:`bathyplan.planners.endgame.budget_route`)."""
+
 OPENINGS = ("auto", "none", "perimeter")
 """What a planner flies before its first informative plan: its own default (``auto``), nothing,
 or one round of the area inset by half a swath (:mod:`bathyplan.planners.opening`)."""
@@ -114,6 +119,12 @@ class BOConfig:
             the ordered tour zig-zags, so ``ordered`` starts the endgame earlier than the gaps
             need; ``nearest`` separates when the gaps need the budget from which gap goes
             first. The same with ``endgame_order = "nearest"``.
+        endgame_route: which gap the endgame flies to next: ``ordered`` (the first of the
+            tour in ``endgame_order``; the default) or ``shortest`` (the first of the shortest
+            route the local search finds through the gaps that tour reaches within the
+            remaining budget over ``endgame_margin``, then any other gap that still fits: the
+            order picks the gaps, the route the order they are flown in; docs/design.md, "The
+            endgame's route"). The triggers are the same either way.
         opening: ``perimeter``: before anything else the planner flies once round the area,
             inset by half the swath at the chart's shallowest depth, so the strip along the
             edge, where the map would extrapolate from one side, is swept first (outcome
@@ -172,6 +183,7 @@ class BOConfig:
     endgame_margin: float = 1.5
     endgame_order: str = "worth"
     endgame_length: str = "ordered"
+    endgame_route: str = "ordered"
     opening: str = "auto"
     heading_initial: int = 6
     heading_iterations: int = 6
@@ -206,7 +218,8 @@ class BOConfig:
                               f"of coverage_cell ({self.coverage_cell})")
         for name, choices in (("mean_term", MEAN_TERMS), ("frontier_in_batch", FRONTIER_IN_BATCH),
                               ("unswept_sigma", UNSWEPT_SIGMAS), ("endgame_order", ENDGAME_ORDERS),
-                              ("endgame_length", ENDGAME_LENGTHS), ("opening", OPENINGS)):
+                              ("endgame_length", ENDGAME_LENGTHS), ("endgame_route", ENDGAME_ROUTES),
+                              ("opening", OPENINGS)):
             if getattr(self, name) not in choices:
                 raise ConfigError(f"BOConfig.{name} must be one of {choices}, got "
                                   f"{getattr(self, name)!r}")
