@@ -99,17 +99,20 @@ def test_without_the_setting_or_the_budget_the_planner_plans_as_before():
 
 def test_the_opening_without_an_inset_is_refused():
     swath = bo.SwathModel(FanSwath(-1.0, 1.0))
-    for config in (BOConfig(), dataclasses.replace(BOConfig(), opening="perimeter")):
-        with pytest.raises(ConfigError, match="opening_inset"):
-            bo.NonMyopicPlanner(AREA, swath, 8.0, config)
-    bo.MyopicPlanner(AREA, swath, 8.0, BOConfig())  # flies no round by default
-    bo.NonMyopicPlanner(AREA, swath, 8.0, dataclasses.replace(BOConfig(), opening="none"))
+    for planner in (bo.MyopicPlanner, bo.NonMyopicPlanner):
+        for config in (BOConfig(), dataclasses.replace(BOConfig(), opening="perimeter")):
+            with pytest.raises(ConfigError, match="opening_inset"):
+                planner(AREA, swath, 8.0, config)
+        planner(AREA, swath, 8.0, dataclasses.replace(BOConfig(), opening="none"))
 
 
-def test_auto_is_the_round_for_the_non_myopic_planner_and_none_for_the_myopic():
+def test_auto_is_the_round_for_both_bo_planners_and_none_for_their_base():
+    """campaign-v20 made the round the non-myopic planner's default, campaign-v22m the
+    myopic planner's; a planner built on the shared base without its own choice flies none."""
     assert BOConfig().opening == "auto"
     assert bo.NonMyopicPlanner.opening_for(BOConfig()) == "perimeter"
-    assert bo.MyopicPlanner.opening_for(BOConfig()) == "none"
+    assert bo.MyopicPlanner.opening_for(BOConfig()) == "perimeter"
+    assert bo._BOPlanner.opening_for(BOConfig()) == "none"
     for planner in (bo.MyopicPlanner, bo.NonMyopicPlanner):
         for chosen in ("none", "perimeter"):
             assert planner.opening_for(dataclasses.replace(BOConfig(), opening=chosen)) == chosen
@@ -124,6 +127,9 @@ def test_the_registry_insets_the_round_by_half_the_swath_at_the_shallowest_depth
     assert planner._opening_inset == pytest.approx(expected)
     assert make_planner("nonmyopic", scenario, RunConfig())._opening_inset == \
         pytest.approx(expected)
-    assert make_planner("myopic", scenario, RunConfig())._opening_inset is None
+    assert make_planner("myopic", scenario, RunConfig())._opening_inset == \
+        pytest.approx(expected)
+    assert make_planner("myopic", scenario,
+                        RunConfig().replace("bo", opening="none"))._opening_inset is None
     assert make_planner("nonmyopic", scenario,
                         RunConfig().replace("bo", opening="none"))._opening_inset is None

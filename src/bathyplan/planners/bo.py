@@ -674,6 +674,7 @@ class MyopicPlanner(_BOPlanner):
 
     name = "myopic"
     use_tree = False
+    default_opening = "perimeter"  # campaign-v22m (docs/design.md, "The perimeter opening")
 
 
 class NonMyopicPlanner(_BOPlanner):

@@ -131,8 +131,7 @@ class BOConfig:
             ``opening``; only where the round is at most half the budget;
             :mod:`bathyplan.planners.opening`, docs/design.md, "The perimeter opening");
             ``none``: no round; ``auto`` (the default): the planner's own, ``perimeter`` for
-            the non-myopic planner (campaign-v20) and ``none`` for the myopic one, which no
-            campaign has flown with the round.
+            the non-myopic planner (campaign-v20) and the myopic one (campaign-v22m).
         heading_initial, heading_iterations, heading_beta: layer-2 design size, BO steps, UCB weight.
         value_step, value_across, value_cell: path-value sampling along (m) and across the
             swath, and the side of the cells swept seabed is counted in (m).
