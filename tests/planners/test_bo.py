@@ -465,10 +465,9 @@ def test_the_endgame_skips_the_gap_it_flies_to_and_gives_up_one_it_chose_twice()
     assert [r["endgame"]["given_up"] for r in records] == [0, 0, 0, 0, 1]
 
 
-def test_the_endgame_can_weigh_the_nearest_tour_while_flying_the_gaps_by_worth():
-    """By worth the tour flies to the large far gap first and back to the small near ones; with
-    ``endgame_length = "nearest"`` the triggers weigh the nearest-neighbour tour instead, while
-    the order stays the one by worth."""
+def _two_small_near_gaps_and_a_large_far_one():
+    """A 200 m square swept but for two small holes near the start and a large one far off:
+    (area, its coverage, the start)."""
     area = SurveyArea.rectangle(0.0, 200.0, 0.0, 200.0)
     swept = SweptCells.for_area(area, 1.0)
     xx, yy = np.meshgrid(np.arange(0.5, 200.0), np.arange(0.5, 200.0))
@@ -477,7 +476,14 @@ def test_the_endgame_can_weigh_the_nearest_tour_while_flying_the_gaps_by_worth()
                            (140.0, 140.0, 180.0, 180.0)]:
         keep &= ~((xx >= x0) & (xx < x1) & (yy >= y0) & (yy < y1))
     swept.add(xx[keep], yy[keep])
-    start = bo.Pose(20.0, 40.0, 0.0)
+    return area, swept, bo.Pose(20.0, 40.0, 0.0)
+
+
+def test_the_endgame_can_weigh_the_nearest_tour_while_flying_the_gaps_by_worth():
+    """By worth the tour flies to the large far gap first and back to the small near ones; with
+    ``endgame_length = "nearest"`` the triggers weigh the nearest-neighbour tour instead, while
+    the order stays the one by worth."""
+    area, swept, start = _two_small_near_gaps_and_a_large_far_one()
     tours, infos = {}, {}
     for length in ("ordered", "nearest"):
         config = dataclasses.replace(FAST_BO, endgame=True, endgame_order="worth",
@@ -501,15 +507,7 @@ def test_the_endgame_route_flies_the_gaps_the_budget_reaches_in_the_shortest_ord
     """Two small gaps near the start and a large one far off. By worth the tour goes to the
     large gap first; ``endgame_route = "shortest"`` flies first to a near one where the budget
     reaches all three, and to the large one where it reaches one gap only."""
-    area = SurveyArea.rectangle(0.0, 200.0, 0.0, 200.0)
-    swept = SweptCells.for_area(area, 1.0)
-    xx, yy = np.meshgrid(np.arange(0.5, 200.0), np.arange(0.5, 200.0))
-    keep = np.ones(xx.shape, dtype=bool)
-    for x0, y0, x1, y1 in [(33.0, 33.0, 47.0, 47.0), (63.0, 33.0, 77.0, 47.0),
-                           (140.0, 140.0, 180.0, 180.0)]:
-        keep &= ~((xx >= x0) & (xx < x1) & (yy >= y0) & (yy < y1))
-    swept.add(xx[keep], yy[keep])
-    start = bo.Pose(20.0, 40.0, 0.0)
+    area, swept, start = _two_small_near_gaps_and_a_large_far_one()
     firsts = {}
     for route in ("ordered", "shortest"):
         config = dataclasses.replace(FAST_BO, endgame=True, endgame_route=route)
