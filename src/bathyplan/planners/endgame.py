@@ -170,6 +170,20 @@ def shorten_route(start: Pose, points: np.ndarray, order: list[int] | np.ndarray
     return best, best_length, measured
 
 
+def _reached(start: Pose, points: np.ndarray, order: list[int], space: DubinsSpace,
+             budget: float) -> int:
+    """How many points of ``order`` its route reaches within ``budget`` m (at least one):
+    the legs summed in order, as :func:`route_length` sums them."""
+    length, pose = 0.0, start
+    for count, k in enumerate(order):
+        arrival = _arrival(pose, points[k])
+        length += space.distance(pose, arrival)
+        if length > budget:
+            return max(count, 1)
+        pose = arrival
+    return len(order)
+
+
 def budget_route(start: Pose, points: np.ndarray, turning_radius: float, ordered: np.ndarray,
                  worth: np.ndarray, budget: float) -> tuple[list[int], float, int]:
     """The route the endgame flies: the points of the tour ``ordered`` (k,) that it reaches
@@ -182,10 +196,7 @@ def budget_route(start: Pose, points: np.ndarray, turning_radius: float, ordered
     """
     space = DubinsSpace(turning_radius)
     priority = [int(k) for k in ordered]
-    taken = 1
-    while taken < len(priority) and route_length(start, points, priority[:taken + 1],
-                                                 space) <= budget:
-        taken += 1
+    taken = _reached(start, points, priority, space, budget)
     route, length, measured = shorten_route(start, points, priority[:taken], turning_radius)
     left = priority[taken:]
     while left and measured < ROUTE_EVALUATIONS:
