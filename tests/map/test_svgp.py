@@ -208,3 +208,27 @@ def test_learned_inducing_points_stay_in_their_box(travel):
     if math.isfinite(travel):
         cell = np.array([100.0 / 6, 80.0 / 6])  # 32 points on a 100 x 80 m box: a 6 x 6 grid
         assert np.all(moved <= travel * cell + 1e-3)
+
+
+def test_the_inducing_step_is_a_share_of_the_layout_cell():
+    default = _map()
+    assert [g["lr"] for g in default.optimizer.param_groups] == [default.config.learning_rate]
+    online = _map(inducing_step=0.02)
+    cell = np.mean([100.0 / 6, 80.0 / 6])  # 32 points on a 100 x 80 m box: a 6 x 6 grid
+
+    def points():  # the iterate's, in metres (inducing_points() gives the average's)
+        return online.model.variational_strategy.inducing_points.detach().numpy() * online.scale
+
+    home = points().copy()
+    online.add_beams(*_beams(2000))
+    online.train(1)
+    # Adam's first step moves every coordinate by its step size, whatever the gradient's size.
+    assert np.abs(points() - home).max() == pytest.approx(0.02 * cell, rel=5e-3)
+    online.train(20)
+    assert np.abs(points() - home).max() <= 21 * 0.02 * cell * 3.2
+    assert _map(learn_inducing=False, inducing_step=0.02).optimizer.param_groups[0]["lr"] == 0.02
+
+
+def test_a_negative_inducing_step_is_refused():
+    with pytest.raises(ConfigError):
+        MapConfig(inducing_step=-0.1)

@@ -64,6 +64,7 @@ import pickle
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import gpytorch
 import linear_operator
@@ -86,7 +87,15 @@ class MapConfig:
             may read the other fields as it sees fit).
         num_inducing: inducing points (paper: 250).
         minibatch: beams per training step, M (paper: 1024).
-        learning_rate: Adam's step size (hyperparameters and inducing points).
+        learning_rate: Adam's step size (hyperparameters, the variational distribution and,
+            unless ``inducing_step`` is set, the inducing points; normalised units, in which the
+            area's longer side is 1).
+        inducing_step: Adam's step size for the learned inducing points, in cells of their
+            regular layout (0: ``learning_rate``, which is ``learning_rate`` x the area's longer
+            side in metres, 0.3-0.4 cells on the scenarios shipped). Adam moves each point by
+            about its step whatever its gradient's size, so a step of a third of a cell let
+            neighbours meet on their cells' shared edge, K_uu turn singular and the map's fit
+            collapse for tens of steps (docs/design.md, "Training excursions").
         adam_eps: Adam's epsilon: gradients far below it barely move a parameter. The default
             1e-8 let the inducing values that no beam constrains random-walk at the full step
             size (Adam divides by the gradient's own scale), and the map drifted metres off over
@@ -138,6 +147,7 @@ class MapConfig:
     max_lengthscale_fraction: float = 0.125
     min_noise_std: float = 0.01
     learn_inducing: bool = True
+    inducing_step: float = 0.0
     inducing_travel: float = 0.5
     inducing_margin: float = 0.0
     depth_margin: float = 10.0
@@ -157,6 +167,8 @@ class MapConfig:
         if not isinstance(self.prediction_batch, int) or self.prediction_batch < 0:
             raise ConfigError(f"MapConfig.prediction_batch must be 0 (by device) or a positive "
                               f"integer, got {self.prediction_batch!r}")
+        if not (math.isfinite(self.inducing_step) and self.inducing_step >= 0):
+            raise ConfigError("MapConfig.inducing_step must be non-negative (0: learning_rate)")
         for name in ("learning_rate", "adam_eps", "natural_learning_rate", "initial_lengthscale",
                      "max_lengthscale_fraction", "min_noise_std", "jitter_retry"):
             value = getattr(self, name)
@@ -361,8 +373,8 @@ class OnlineMap:
         self.natural = gpytorch.optim.NGD(variational, num_data=1, lr=cfg.natural_learning_rate) \
             if variational else None
         self.optimizer = torch.optim.Adam(
-            [p for p in [*self.model.parameters(), *self.likelihood.parameters()]
-             if id(p) not in known], lr=cfg.learning_rate, eps=cfg.adam_eps)
+            self._parameter_groups(known, float(np.mean(cell * extent))),
+            lr=cfg.learning_rate, eps=cfg.adam_eps)
         self.output_mean = self.prior.centre
         self.output_scale = self.prior.spread
         self.first_beams_mean: float | None = None
@@ -434,6 +446,18 @@ class OnlineMap:
         self._x[self._size:end], self._z[self._size:end] = xy, z
         self._omega[self._size:end] = omega
         self._size = end
+
+    def _parameter_groups(self, natural: set[int], cell: float) -> list[dict[str, Any]]:
+        """Adam's parameter groups: everything but the parameters ``natural`` steps (their ids),
+        the inducing points in a group of their own where ``inducing_step`` is set; ``cell``:
+        the layout's mean cell side, normalised units."""
+        params = [p for p in [*self.model.parameters(), *self.likelihood.parameters()]
+                  if id(p) not in natural]
+        inducing = self.model.variational_strategy.inducing_points
+        if self.config.inducing_step == 0.0 or not inducing.requires_grad:
+            return [{"params": params}]
+        return [{"params": [p for p in params if p is not inducing]},
+                {"params": [inducing], "lr": self.config.inducing_step * cell}]
 
     # --- training -----------------------------------------------------------------------
     def _minibatch(self) -> tuple[torch.Tensor, torch.Tensor]:
