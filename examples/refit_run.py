@@ -9,6 +9,13 @@ run's checkpoints as the survey scored it (``metrics.csv`` in ``--out``, with th
 This separates what a path left to map from what the map made of it: two runs whose final RMSE
 differ can be told apart by refitting one's path with the other's map settings.
 
+``--trace STEP`` writes ``trace.csv`` in ``--out``: from training step STEP on, after every step,
+the loss, the noise and lengthscale, the largest move of an inducing point in that step, the
+least distance between two of them, the least eigenvalue of K_uu (over the output scale) and
+the largest of the whitened variational covariance. Checkpoints see the parameters' moving
+average, which hides a collapse that lasts tens of steps (docs/design.md, "Training
+excursions"); the trace sees the iterate.
+
 ``--map-seed`` trains the same map from another seed (its initial inducing points and its
 minibatches): how much a map of the same beams varies by chance alone.
 
@@ -21,13 +28,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import tomllib
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from bathyplan.errors import BathyplanError, ConfigError
+from bathyplan.map.posterior import matern52
+from bathyplan.map.svgp import OnlineMap
 from bathyplan.registry import make_map
 from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.live import LiveSession
@@ -55,13 +66,49 @@ def map_overrides(pairs: list[str], current: object) -> dict[str, object]:
     return overrides
 
 
-def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = None
-          ) -> tuple[np.ndarray, dict[str, int]]:
+TRACE_COLUMNS = ("step", "loss", "noise_sigma_m", "lengthscale_m", "largest_move_m",
+                 "least_gap_m", "kuu_least_eigenvalue", "covariance_largest_eigenvalue")
+
+
+class StepTrace:
+    """A :attr:`OnlineMap.step_observer` that records :data:`TRACE_COLUMNS` from step ``start``
+    on (rows of floats in :attr:`rows`)."""
+
+    def __init__(self, start: int) -> None:
+        self.start = start
+        self.rows: list[list[float]] = []
+        self._previous: torch.Tensor | None = None
+
+    def __call__(self, online: OnlineMap) -> None:
+        strategy = online.model.variational_strategy
+        points = strategy.inducing_points.detach().double()
+        previous, self._previous = self._previous, points.clone()
+        if online.steps < self.start:
+            return
+        kernel = online.model.covar_module
+        lengthscale, outputscale = float(kernel.base_kernel.lengthscale), float(kernel.outputscale)
+        kuu = matern52(points, points, lengthscale, outputscale)
+        gaps = torch.cdist(points, points).fill_diagonal_(math.inf)
+        factor = torch.tril(strategy._variational_distribution.chol_variational_covar.detach())
+        factor = factor.double()
+        move = 0.0 if previous is None else float((points - previous).abs().max()) * online.scale
+        self.rows.append([
+            online.steps, online.last_loss,
+            math.sqrt(float(online.likelihood.noise[0])) * online.output_scale,
+            lengthscale * online.scale, move,
+            float(gaps.min()) * online.scale,
+            float(torch.linalg.eigvalsh(kuu).min()) / outputscale,
+            float(torch.linalg.eigvalsh(factor @ factor.mT).max())])
+
+
+def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = None,
+          trace: StepTrace | None = None) -> tuple[np.ndarray, dict[str, int]]:
     """The refitted map's metric table (the rows of ``metrics.csv``) and its map events.
 
     Args:
         map_seed: seeds the map's initialisation and minibatches (default: the run's seed, as
             the survey seeded it).
+        trace: observes every training step (``--trace``).
     """
     scenario, config = load_run_scenario(run_dir)
     config = dataclasses.replace(config, map=dataclasses.replace(config.map, **overrides))
@@ -70,6 +117,10 @@ def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = No
                           f"steps depended on the host, so a refit cannot repeat them")
     online_map = make_map(scenario, config,
                           seed=config.survey.seed if map_seed is None else map_seed)
+    if trace is not None:
+        if not isinstance(online_map, OnlineMap):
+            raise ConfigError("--trace needs the svgp-ui map")
+        online_map.step_observer = trace
     session = LiveSession(scenario.area, planner=None, online_map=online_map)  # type: ignore[arg-type]
     mapper = SurveyMapper(scenario, online_map, config.metrics)
     original = read_metrics(run_dir / "metrics.csv")
@@ -106,16 +157,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--map-seed", type=int, default=None,
                         help="seed the map's initialisation and minibatches with this instead of "
                              "the run's seed: how much the same beams' map varies by chance")
+    parser.add_argument("--trace", type=int, default=None, metavar="STEP",
+                        help="write trace.csv: each training step's diagnostics from STEP on")
     args = parser.parse_args(argv)
+    trace = None if args.trace is None else StepTrace(args.trace)
     try:
         _, config = load_run_scenario(args.run_dir)
         overrides = map_overrides(args.map, config.map)
-        table, events = refit(args.run_dir, overrides, args.map_seed)
+        table, events = refit(args.run_dir, overrides, args.map_seed, trace)
     except (BathyplanError, OSError, KeyError, TypeError) as exc:
         print(f"error: cannot refit {args.run_dir}: {exc}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     write_metrics(table, args.out / "metrics.csv")
+    if trace is not None:
+        np.savetxt(args.out / "trace.csv", np.array(trace.rows).reshape(-1, len(TRACE_COLUMNS)),
+                   delimiter=",", header=",".join(TRACE_COLUMNS), comments="", fmt="%.6g")
     refitted = read_metrics(args.out / "metrics.csv")
     original = read_metrics(args.run_dir / "metrics.csv")
     print(f"final RMSE {refitted['rmse_m'][-1]:.6f} m (the run: {original['rmse_m'][-1]:.6f} m), "

@@ -111,8 +111,12 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     refit = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(refit)
     capsys.readouterr()
-    assert refit.main([str(out), "--out", str(tmp_path / "same")]) == 0
+    # Tracing every step does not change the map (the observer draws nothing, sets nothing).
+    assert refit.main([str(out), "--out", str(tmp_path / "same"), "--trace", "0"]) == 0
     assert "identical to the survey's" in capsys.readouterr().out
+    trace = np.genfromtxt(tmp_path / "same" / "trace.csv", delimiter=",", names=True)
+    assert len(trace) == summary["train_steps"] and np.all(np.isfinite(trace["least_gap_m"]))
+    assert np.all(trace["largest_move_m"] >= 0) and np.all(trace["kuu_least_eigenvalue"] > -1e-6)
     assert refit.main([str(out), "--out", str(tmp_path / "other"), "--map", "num_inducing=8",
                        "--map", "training_loss=direct"]) == 0
     other = read_metrics(tmp_path / "other" / "metrics.csv")

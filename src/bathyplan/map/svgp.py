@@ -61,7 +61,7 @@ import contextlib
 import copy
 import math
 import pickle
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -391,6 +391,9 @@ class OnlineMap:
         self.events = {"rejected_beams": 0, "cholesky_retries": 0, "restored_states": 0,
                        "nonfinite_losses": 0}
         self.last_loss = math.nan
+        # Called after every optimiser step with the map: a diagnostic hook (examples/
+        # refit_run.py --trace), which sees the iterate where checkpoints see the average.
+        self.step_observer: Callable[[OnlineMap], None] | None = None
         self._average = self._parameters_copy()
         self._averaged_steps = 0
         self._good_state = self._state()
@@ -530,6 +533,8 @@ class OnlineMap:
             if self.steps % _AVERAGE_EVERY == 0:
                 self._update_average()
             self.last_loss = float(loss.detach())
+            if self.step_observer is not None:
+                self.step_observer(self)
             if self.steps % 100 == 0:
                 self._good_state = self._state()
         return steps
