@@ -91,8 +91,8 @@ class MapConfig:
             unless ``inducing_step`` is set, the inducing points; normalised units, in which the
             area's longer side is 1).
         inducing_step: Adam's step size for the learned inducing points, in cells of their
-            regular layout (0: ``learning_rate``, which is ``learning_rate`` x the area's longer
-            side in metres, 0.3-0.4 cells on the scenarios shipped). Adam moves each point by
+            regular layout (0: ``learning_rate``'s, which in metres is ``learning_rate`` x the
+            area's longer side: 0.3-0.4 cells on the scenarios shipped). Adam moves each point by
             about its step whatever its gradient's size, so a step of a third of a cell let
             neighbours meet on their cells' shared edge, K_uu turn singular and the map's fit
             collapse for tens of steps (docs/design.md, "Training excursions").
