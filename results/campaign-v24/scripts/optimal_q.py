@@ -1,0 +1,50 @@
+"""Is a checkpoint's miscalibration the variational q's lag? Compare the checkpoint's map with the
+optimal q(u) (closed form, same inducing points and hyperparameters, the ELBO's per-cell
+tempering) on the beams so far, by distance to the nearest beam.
+
+    python optimal_q.py RUN DISTANCE   (RUN: a run folder with beams.npz and checkpoints/)
+
+The depth sigma here is the latent sigma with the noise, without the metrics' slope floor, so
+its shares within 2 sigma are a few points below metrics.csv's."""
+import sys, csv, math, numpy as np, torch
+from dataclasses import replace
+from pathlib import Path
+from bathyplan.registry import make_map
+from bathyplan.map.posterior import matern52
+from bathyplan.survey.evaluate import load_run_scenario
+from bathyplan.survey.mapping import BeamDistance, GroundTruthEvaluator
+run, dist = Path(sys.argv[1]), float(sys.argv[2])
+scenario, config = load_run_scenario(run)
+rows = {round(float(r['distance_m']), 1): r for r in csv.DictReader(open(run / 'metrics.csv'))}
+nb = int(rows[round(dist, 1)]['beams'])
+m = make_map(scenario, config); m.load(run / 'checkpoints' / f'map_{dist:08.1f}m.pt')
+post = m.posterior(torch.float64)
+with np.load(run / 'beams.npz') as b:
+    bx, by, bz = (b[k][:nb].astype(float) for k in ('x', 'y', 'z'))
+cells = len(np.unique(np.floor(bx) * 1e6 + np.floor(by)))
+noise_eff = post.noise * nb / cells
+L = post.chol_kuu
+btb = torch.zeros(len(L), len(L), dtype=torch.float64); btr = torch.zeros(len(L), dtype=torch.float64)
+zs = (bz - post.output_mean) / post.output_scale
+for s in range(0, nb, 100_000):
+    pts = post.normalise(bx[s:s+100_000], by[s:s+100_000])
+    k = matern52(pts, post.inducing, post.lengthscale, post.outputscale)
+    B = torch.linalg.solve_triangular(L, k.mT, upper=False).mT
+    btb += B.mT @ B; btr += B.mT @ torch.as_tensor(zs[s:s+100_000])
+P = torch.eye(len(L), dtype=torch.float64) + btb / noise_eff
+pc = torch.linalg.cholesky(P)
+mean_v = torch.cholesky_solve((btr / noise_eff)[:, None], pc)[:, 0]
+chol_s = torch.linalg.cholesky(torch.cholesky_inverse(pc))
+opt = replace(post, mean_v=mean_v, chol_s=chol_s, _alpha=None, _a=None, _cast={})
+bd = BeamDistance(scenario); bd.add(bx, by)
+ev = GroundTruthEvaluator(scenario, config.metrics.stride, config.metrics.sigma_stride)
+x, y = ev.x[ev.sigma_cells], ev.y[ev.sigma_cells]; truth = ev.truth[ev.sigma_cells]
+d = bd(x, y); noise_m = math.sqrt(post.noise) * post.output_scale
+print(f'{run} at {dist} m: beams {nb}, cells {cells}, tempering {nb/cells:.1f}, ls {post.lengthscale*post.scale:.1f} m')
+for name, p in (('checkpoint', post), ('optimal q', opt)):
+    mean, lat = p.predict(x, y); tot = np.sqrt(lat**2 + noise_m**2)
+    err = mean - truth; out = np.abs(err) > 2 * tot
+    print(f' {name}: within {1 - out.mean():.4f} rmse {np.sqrt(np.mean(err**2)):.3f}; |v| {float(p.mean_v.norm()):.2f}')
+    for lo, hi in [(0, 5), (5, 20), (20, 40), (40, 80), (80, 1e9)]:
+        k = (d >= lo) & (d < hi)
+        print(f'   {lo:>2}-{hi:<4g} cells {k.mean():.3f} outside {out[k].mean():.3f} rms err {np.sqrt(np.mean(err[k]**2)):.3f} rms sigma {np.sqrt(np.mean(tot[k]**2)):.3f} mean err {err[k].mean():+.3f}')
