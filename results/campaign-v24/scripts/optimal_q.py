@@ -4,8 +4,9 @@ tempering) on the beams so far, by distance to the nearest beam.
 
     python optimal_q.py RUN DISTANCE   (RUN: a run folder with beams.npz and checkpoints/)
 
-The depth sigma here is the latent sigma with the noise, without the metrics' slope floor, so
-its shares within 2 sigma are a few points below metrics.csv's."""
+The bands' depth sigma is the latent sigma with the noise, without the metrics' slope floor, so
+their shares within 2 sigma are a few points below metrics.csv's; the line "as the metrics
+score it" gives the checkpoint's and the optimum's share as metrics.csv computes it."""
 import sys, csv, math, numpy as np, torch
 from dataclasses import replace
 from pathlib import Path
@@ -48,3 +49,6 @@ for name, p in (('checkpoint', post), ('optimal q', opt)):
     for lo, hi in [(0, 5), (5, 20), (20, 40), (40, 80), (80, 1e9)]:
         k = (d >= lo) & (d < hi)
         print(f'   {lo:>2}-{hi:<4g} cells {k.mean():.3f} outside {out[k].mean():.3f} rms err {np.sqrt(np.mean(err[k]**2)):.3f} rms sigma {np.sqrt(np.mean(tot[k]**2)):.3f} mean err {err[k].mean():+.3f}')
+for name, p in (('checkpoint', post), ('optimal q', opt)):
+    m.posterior = lambda dtype=None, p=p: p  # the evaluator reads the map through its posterior
+    print(f' as the metrics score it, {name}: within {ev(m, bd)["within_2sigma"]:.4f}')
