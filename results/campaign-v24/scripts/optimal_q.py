@@ -11,7 +11,6 @@ import sys, csv, math, numpy as np, torch
 from dataclasses import replace
 from pathlib import Path
 from bathyplan.registry import make_map
-from bathyplan.map.posterior import matern52
 from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.mapping import BeamDistance, GroundTruthEvaluator
 run, dist = Path(sys.argv[1]), float(sys.argv[2])
@@ -24,19 +23,15 @@ with np.load(run / 'beams.npz') as b:
     bx, by, bz = (b[k][:nb].astype(float) for k in ('x', 'y', 'z'))
 cells = len(np.unique(np.floor(bx) * 1e6 + np.floor(by)))
 noise_eff = post.noise * nb / cells
-L = post.chol_kuu
-btb = torch.zeros(len(L), len(L), dtype=torch.float64); btr = torch.zeros(len(L), dtype=torch.float64)
+# The optimum is the prior q (v ~ N(0, I)) conditioned on every beam with the tempered noise:
+# SparsePosterior.condition's closed form, applied chunk by chunk (Bayesian updating is
+# sequential), so the (beams x inducing) kernel never has to fit in memory at once.
+m_inducing = len(post.inducing)
+opt = replace(post, mean_v=torch.zeros(m_inducing, dtype=torch.float64),
+              chol_s=torch.eye(m_inducing, dtype=torch.float64), _alpha=None, _a=None, _cast={})
 zs = (bz - post.output_mean) / post.output_scale
 for s in range(0, nb, 100_000):
-    pts = post.normalise(bx[s:s+100_000], by[s:s+100_000])
-    k = matern52(pts, post.inducing, post.lengthscale, post.outputscale)
-    B = torch.linalg.solve_triangular(L, k.mT, upper=False).mT
-    btb += B.mT @ B; btr += B.mT @ torch.as_tensor(zs[s:s+100_000])
-P = torch.eye(len(L), dtype=torch.float64) + btb / noise_eff
-pc = torch.linalg.cholesky(P)
-mean_v = torch.cholesky_solve((btr / noise_eff)[:, None], pc)[:, 0]
-chol_s = torch.linalg.cholesky(torch.cholesky_inverse(pc))
-opt = replace(post, mean_v=mean_v, chol_s=chol_s, _alpha=None, _a=None, _cast={})
+    opt = opt.condition(bx[s:s + 100_000], by[s:s + 100_000], zs[s:s + 100_000], noise_eff)
 bd = BeamDistance(scenario); bd.add(bx, by)
 ev = GroundTruthEvaluator(scenario, config.metrics.stride, config.metrics.sigma_stride)
 x, y = ev.x[ev.sigma_cells], ev.y[ev.sigma_cells]; truth = ev.truth[ev.sigma_cells]
