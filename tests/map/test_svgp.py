@@ -171,7 +171,8 @@ def test_a_persistent_failure_restores_the_last_good_state(monkeypatch):
 
 @pytest.mark.parametrize("bad", [{"num_inducing": 0}, {"learning_rate": -1.0},
                                  {"dtype": "float16"}, {"device": "warp-drive"},
-                                 {"training_loss": "fast"}])
+                                 {"training_loss": "fast"}, {"optimum_every": -1},
+                                 {"optimum_bin": 0.0}])
 def test_bad_map_settings_are_refused(bad):
     from bathyplan.errors import ConfigError
 
@@ -232,3 +233,88 @@ def test_the_inducing_step_is_a_share_of_the_layout_cell():
 def test_a_negative_inducing_step_is_refused():
     with pytest.raises(ConfigError):
         MapConfig(inducing_step=-0.1)
+
+
+def _full_batch_loss(online):
+    """-ELBO per beam over every beam, inputs at their means, of the model's iterate."""
+    from bathyplan.map import elbo
+
+    n = online.num_data
+    x, z = (torch.as_tensor(a, dtype=online.dtype) for a in online._draw(np.arange(n)))
+    with torch.no_grad():
+        return float(elbo.variational_elbo_loss(online.model, online.likelihood, x, z,
+                                                online._elbo_num_data()))
+
+
+def test_the_variational_optimum_maximises_the_elbo_over_q():
+    online = _map(dtype="float64", uncertain_inputs=False, optimum_bin=0.01)
+    online.add_beams(*_beams(3000))
+    online.train(40)  # q far from its optimum after a few steps
+    before = _full_batch_loss(online)
+    online.set_variational_optimum()
+    at_optimum = _full_batch_loss(online)
+    assert at_optimum < before - 1e-3
+    assert online.variational_optima == 1
+    distribution = online.model.variational_strategy._variational_distribution
+    rng = np.random.default_rng(1)
+    with torch.no_grad():
+        mean, factor = (distribution.variational_mean.clone(),
+                        distribution.chol_variational_covar.clone())
+        for _ in range(3):  # any other q is worse
+            distribution.variational_mean.copy_(mean + 0.05 * torch.as_tensor(
+                rng.standard_normal(mean.shape)))
+            distribution.chol_variational_covar.copy_(factor * 1.05)
+            assert _full_batch_loss(online) > at_optimum
+            distribution.variational_mean.copy_(mean)
+            distribution.chol_variational_covar.copy_(factor)
+
+
+@pytest.mark.parametrize("bin_side", [0.01, 0.125])
+def test_the_optimum_is_what_predictions_use_and_training_goes_on_from_it(bin_side):
+    online = _map(dtype="float64", uncertain_inputs=False, optimum_bin=bin_side)
+    online.add_beams(*_beams(3000))
+    online.train(40)
+    online.set_variational_optimum()
+    posterior = online.posterior()
+    prior = dataclasses.replace(posterior, mean_v=torch.zeros(32, dtype=torch.float64),
+                                chol_s=torch.eye(32, dtype=torch.float64), _alpha=None,
+                                _a=None, _cast={})
+    x, y, z, _ = _beams(3000)
+    standardised = (z - online.output_mean) / online.output_scale
+    expected = prior.from_prior(x, y, standardised,
+                                posterior.noise * 3000 / online._elbo_num_data())
+    xt, yt, _, _ = _beams(200, seed=5)
+    # Pooling the beams in bins of an eighth of a spacing moves the map by far less than its
+    # sigma; with tiny bins it is the optimum over the beams themselves.
+    share = 1e-4 if bin_side == 0.01 else 0.05
+    mean, std = posterior.predict(xt, yt)
+    ref_mean, ref_std = expected.predict(xt, yt)
+    assert np.all(np.abs(mean - ref_mean) <= share * ref_std)
+    np.testing.assert_allclose(std, ref_std, rtol=share)
+    online.train(5)
+    assert online.steps == 45 and np.all(np.isfinite(online.predict(xt, yt)[1]))
+
+
+def test_from_prior_is_conditioning_the_prior_in_chunks():
+    online = _map(dtype="float64")
+    online.add_beams(*_beams(500))
+    online.train(10)
+    posterior = dataclasses.replace(online.posterior(), batch=64)
+    prior = dataclasses.replace(posterior, mean_v=torch.zeros(32, dtype=torch.float64),
+                                chol_s=torch.eye(32, dtype=torch.float64), _alpha=None,
+                                _a=None, _cast={})
+    x, y, z, _ = _beams(300, seed=2)
+    values = (z - online.output_mean) / online.output_scale
+    chunked = prior.from_prior(x, y, values, 0.05)
+    whole = prior.condition(x, y, values, 0.05)
+    np.testing.assert_allclose(chunked.mean_v.numpy(), whole.mean_v.numpy(), atol=1e-8)
+    np.testing.assert_allclose((chunked.chol_s @ chunked.chol_s.mT).numpy(),
+                               (whole.chol_s @ whole.chol_s.mT).numpy(), atol=1e-8)
+
+
+def test_optimum_every_sets_q_during_training():
+    online = _map(optimum_every=10)
+    online.add_beams(*_beams(2000))
+    online.train(35)
+    assert online.variational_optima == 3
+    assert all(v == 0 for v in online.events.values())

@@ -363,6 +363,50 @@ class SparsePosterior:
                        _alpha=None, _a=None, _cast={})
 
 
+    def from_prior(self, x: np.ndarray, y: np.ndarray, values: np.ndarray, noise: float,
+                   weights: np.ndarray | None = None) -> SparsePosterior:
+        """The prior q(v) = N(0, I) conditioned on many observations: the closed-form optimum
+        of an ELBO whose likelihood is Gaussian with variance ``noise`` per observation.
+
+        The same update as :meth:`condition` from the prior, with ``B^T W B`` and ``B^T W y``
+        accumulated over chunks of ``batch`` rows, so the (n, m) projection never has to fit
+        in memory at once (a map's optimum over all its beams: docs/design.md, "The map at its
+        optimum").
+
+        Args:
+            x, y: (n,) local coordinates, m.
+            values: (n,) observations in standardised output units.
+            noise: observation noise variance (standardised).
+            weights: (n,) how many observations each row stands for (a tempered ELBO's
+                share; the beams of a bin, at their centroid and with their mean value);
+                default 1.
+        """
+        dt = torch.float64
+        l_kuu = self.chol_kuu.to(dt)
+        inducing = self.inducing.to(dt)
+        m = len(inducing)
+        gram = torch.zeros(m, m, dtype=dt, device=l_kuu.device)
+        projected = torch.zeros(m, dtype=dt, device=l_kuu.device)
+        values = np.ravel(values)
+        x, y = np.ravel(x), np.ravel(y)
+        w = np.ones(len(values)) if weights is None else np.ravel(weights)
+        for start in range(0, len(values), self.batch):
+            chunk = slice(start, start + self.batch)
+            pts = self.normalise(x[chunk], y[chunk]).to(dt)
+            k_ux = matern52(inducing, pts, self.lengthscale, self.outputscale)
+            b_t = torch.linalg.solve_triangular(l_kuu, k_ux, upper=False)  # L^-1 K_ux
+            weight = torch.as_tensor(w[chunk], dtype=dt, device=l_kuu.device)
+            gram += (b_t * weight) @ b_t.mT
+            resid = torch.as_tensor(values[chunk], dtype=dt, device=l_kuu.device)
+            projected += b_t @ (weight * (resid - self.constant))
+        precision = torch.eye(m, dtype=dt, device=l_kuu.device) + gram / noise
+        p_chol = robust_cholesky(precision)
+        mean_v = torch.cholesky_solve((projected / noise)[:, None], p_chol)[:, 0]
+        chol_s = robust_cholesky(torch.cholesky_inverse(p_chol))
+        return replace(self, mean_v=mean_v.to(self.dtype), chol_s=chol_s.to(self.dtype),
+                       _alpha=None, _a=None, _cast={})
+
+
 class PosteriorStack:
     """Several posteriors of one map (the map and its conditionings: the same inducing points,
     kernel and frame), evaluated together, each row of a batch on its own posterior.

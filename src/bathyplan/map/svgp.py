@@ -127,6 +127,15 @@ class MapConfig:
         dtype: ``float32`` or ``float64``.
         prediction_batch: points per batch when predicting; 0 picks it by device (see
             :meth:`prediction_rows`).
+        optimum_every: every this many optimiser steps, set the variational distribution to
+            its closed-form optimum under the ELBO (:meth:`OnlineMap.set_variational_optimum`;
+            0: never). Adam follows the ELBO's optimum over q(u) with a lag: with a small
+            ``inducing_step`` the covariance contracted before the mean caught up and σ was
+            overconfident 5-40 m beside the swaths (docs/design.md, "The map at its optimum").
+        optimum_bin: that optimum pools the beams in square bins of this side, in inducing
+            spacings ``sqrt(area / num_inducing)`` (the shortest lengthscale allowed), each at
+            its centroid with its mean elevation: exact but for the kernel's change across a
+            bin, and it costs the bins' number, not the beams'.
         training_loss: ``gpytorch`` (default): GPyTorch's ``VariationalELBO`` itself;
             ``direct``: the ELBO computed by :mod:`bathyplan.map.elbo`, GPyTorch's to rounding
             at about 0.8x of its time a step, whose campaign (campaign-v13) did worse on
@@ -157,6 +166,8 @@ class MapConfig:
     device: str = "cpu"
     dtype: str = "float32"
     prediction_batch: int = 0
+    optimum_every: int = 0
+    optimum_bin: float = 0.125
     training_loss: str = "gpytorch"
 
     def __post_init__(self) -> None:
@@ -164,6 +175,12 @@ class MapConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"MapConfig.{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.optimum_every, int) or self.optimum_every < 0:
+            raise ConfigError(f"MapConfig.optimum_every must be 0 (never) or a positive number "
+                              f"of steps, got {self.optimum_every!r}")
+        if not (math.isfinite(self.optimum_bin) and self.optimum_bin > 0):
+            raise ConfigError(f"MapConfig.optimum_bin must be positive, got "
+                              f"{self.optimum_bin!r}")
         if not isinstance(self.prediction_batch, int) or self.prediction_batch < 0:
             raise ConfigError(f"MapConfig.prediction_batch must be 0 (by device) or a positive "
                               f"integer, got {self.prediction_batch!r}")
@@ -390,6 +407,7 @@ class OnlineMap:
         self.steps = 0
         self.events = {"rejected_beams": 0, "cholesky_retries": 0, "restored_states": 0,
                        "nonfinite_losses": 0}
+        self.variational_optima = 0  # times set_variational_optimum set q (not a fallback)
         self.last_loss = math.nan
         # Called after every optimiser step with the map: a diagnostic hook (examples/
         # refit_run.py --trace), which sees the iterate where checkpoints see the average.
@@ -465,6 +483,13 @@ class OnlineMap:
     # --- training -----------------------------------------------------------------------
     def _minibatch(self) -> tuple[torch.Tensor, torch.Tensor]:
         idx = self._rng.integers(0, self._size, size=min(self.config.minibatch, self._size))
+        xy, z = self._draw(idx)
+        return (torch.as_tensor(xy, dtype=self.dtype, device=self.device),
+                torch.as_tensor(z, dtype=self.dtype, device=self.device))
+
+    def _draw(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Beams ``idx``: (n, 2) normalised inputs, each drawn from N(x_j, Omega_j) with
+        uncertain inputs, and (n,) standardised elevations, float64."""
         xy = self._x[idx].astype(np.float64)
         if self.config.uncertain_inputs:
             a, b, c = (self._omega[idx, k].astype(np.float64) for k in range(3))
@@ -473,14 +498,16 @@ class OnlineMap:
             l22 = np.sqrt(np.clip(c - l21**2, 0.0, None))
             eps = self._rng.standard_normal((len(idx), 2))
             xy = xy + np.stack([l11 * eps[:, 0], l21 * eps[:, 0] + l22 * eps[:, 1]], 1)
-        z = (self._z[idx] - self.output_mean) / self.output_scale
-        return (torch.as_tensor(xy, dtype=self.dtype, device=self.device),
-                torch.as_tensor(z, dtype=self.dtype, device=self.device))
+        z = (self._z[idx].astype(np.float64) - self.output_mean) / self.output_scale
+        return xy, z
+
+    def _elbo_num_data(self) -> int:
+        """The ELBO's N: beams, or with ``independent_cell`` the cells that hold one."""
+        return self._size if self._occupied is None else max(1, int(self._occupied.sum()))
 
     def _loss(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         # The ELBO's N, which both losses read from the mll.
-        self.mll.num_data = (self._size if self._occupied is None
-                             else max(1, int(self._occupied.sum())))
+        self.mll.num_data = self._elbo_num_data()
         if self._direct_loss:
             return elbo.variational_elbo_loss(self.model, self.likelihood, x, z,
                                               self.mll.num_data)
@@ -532,12 +559,68 @@ class OnlineMap:
             self.steps += 1
             if self.steps % _AVERAGE_EVERY == 0:
                 self._update_average()
+            if self.config.optimum_every and self.steps % self.config.optimum_every == 0:
+                self.set_variational_optimum()
             self.last_loss = float(loss.detach())
             if self.step_observer is not None:
                 self.step_observer(self)
             if self.steps % 100 == 0:
                 self._good_state = self._state()
         return steps
+
+    def set_variational_optimum(self) -> None:
+        """Set q(u) to its closed-form optimum under the training ELBO, in the iterate and the
+        average alike.
+
+        The optimum for the averaged inducing points and hyperparameters (what predictions
+        use), over every beam so far, each input drawn once from its N(x_j, Omega_j) as a
+        training step draws it: the expectation over minibatches of the ELBO's likelihood term
+        is ``num_data / N`` times its sum over all beams, so each beam weighs ``num_data / N``.
+        The beams are pooled in bins of ``optimum_bin`` inducing spacings
+        (:meth:`SparsePosterior.from_prior`). Adam's moments of q are cleared: they point at
+        where q was. Natural-gradient maps are left alone (their distribution is
+        parameterised otherwise). Does nothing before the first beam.
+        """
+        distribution = self.model.variational_strategy._variational_distribution
+        if self._size == 0 or not isinstance(
+                distribution, gpytorch.variational.CholeskyVariationalDistribution):
+            return
+        x, y, z, count = self._binned_beams()
+        posterior = self.posterior(torch.float64)
+        weights = count * (self._elbo_num_data() / self._size)
+        optimum = posterior.from_prior(x, y, z, posterior.noise, weights)
+        mean, factor = distribution.variational_mean, distribution.chol_variational_covar
+        with torch.no_grad():
+            mean.copy_(optimum.mean_v.to(self.dtype))
+            factor.copy_(optimum.chol_s.to(self.dtype))
+        prefix = "model.variational_strategy._variational_distribution."
+        self._average[prefix + "variational_mean"] = mean.detach().clone()
+        self._average[prefix + _CHOLESKY] = _covariance(factor.detach())
+        for param in (mean, factor):
+            self.optimizer.state.pop(param, None)
+        self.variational_optima += 1
+
+    def _binned_beams(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every beam, its input drawn once, pooled in square bins of ``optimum_bin`` inducing
+        spacings: (k,) centroids x, y in the local frame (m), mean standardised elevations and
+        beam counts of the k bins that hold a beam."""
+        x0, y0, x1, y1 = self.bounds
+        side = self.config.optimum_bin * math.sqrt((x1 - x0) * (y1 - y0)
+                                                   / self.config.num_inducing) / self.scale
+        pad = 4  # bins beyond the box for drawn inputs that fall outside; farther are clipped
+        shape = (np.ceil(np.array([x1 - x0, y1 - y0]) / self.scale / side).astype(int)
+                 + 2 * pad)
+        sums = np.zeros((4, int(np.prod(shape))))
+        for start in range(0, self._size, _BIN_CHUNK):
+            xy, z = self._draw(np.arange(start, min(start + _BIN_CHUNK, self._size)))
+            cell = np.clip(np.floor(xy / side).astype(np.int64) + pad, 0, shape - 1)
+            key = cell[:, 0] * shape[1] + cell[:, 1]
+            for row, value in enumerate((None, xy[:, 0], xy[:, 1], z)):
+                sums[row] += np.bincount(key, value, minlength=sums.shape[1])
+        held = sums[0] > 0
+        count, sx, sy, sz = sums[:, held]
+        return (sx / count * self.scale + self.origin[0], sy / count * self.scale
+                + self.origin[1], sz / count, count)
 
     def _named_parameters(self) -> Iterator[tuple[str, torch.nn.Parameter]]:
         yield from (("model." + n, p) for n, p in self.model.named_parameters())
@@ -779,6 +862,7 @@ class OnlineMap:
 _CHOLESKY = "chol_variational_covar"
 _AVERAGE_EVERY = 5
 _CACHE_ENTRIES = 512_000  # float64 entries of a CPU prediction batch: 4 MB
+_BIN_CHUNK = 262_144  # beams drawn at a time when binning them (memory, not arithmetic)
 
 
 def share_inside(points: np.ndarray, bounds: tuple[float, float, float, float]) -> float:
