@@ -171,8 +171,7 @@ def test_a_persistent_failure_restores_the_last_good_state(monkeypatch):
 
 @pytest.mark.parametrize("bad", [{"num_inducing": 0}, {"learning_rate": -1.0},
                                  {"dtype": "float16"}, {"device": "warp-drive"},
-                                 {"training_loss": "fast"}, {"optimum_every": -1},
-                                 {"optimum_bin": 0.0}])
+                                 {"training_loss": "fast"}])
 def test_bad_map_settings_are_refused(bad):
     from bathyplan.errors import ConfigError
 
@@ -247,14 +246,13 @@ def _full_batch_loss(online):
 
 
 def test_the_variational_optimum_maximises_the_elbo_over_q():
-    online = _map(dtype="float64", uncertain_inputs=False, optimum_bin=0.01)
+    online = _map(dtype="float64", uncertain_inputs=False)
     online.add_beams(*_beams(3000))
     online.train(40)  # q far from its optimum after a few steps
     before = _full_batch_loss(online)
-    online.set_variational_optimum()
+    online.set_variational_optimum(bin_side=0.01)
     at_optimum = _full_batch_loss(online)
     assert at_optimum < before - 1e-3
-    assert online.variational_optima == 1
     distribution = online.model.variational_strategy._variational_distribution
     rng = np.random.default_rng(1)
     with torch.no_grad():
@@ -271,10 +269,10 @@ def test_the_variational_optimum_maximises_the_elbo_over_q():
 
 @pytest.mark.parametrize("bin_side", [0.01, 0.125])
 def test_the_optimum_is_what_predictions_use_and_training_goes_on_from_it(bin_side):
-    online = _map(dtype="float64", uncertain_inputs=False, optimum_bin=bin_side)
+    online = _map(dtype="float64", uncertain_inputs=False)
     online.add_beams(*_beams(3000))
     online.train(40)
-    online.set_variational_optimum()
+    online.set_variational_optimum(bin_side)
     posterior = online.posterior()
     prior = dataclasses.replace(posterior, mean_v=torch.zeros(32, dtype=torch.float64),
                                 chol_s=torch.eye(32, dtype=torch.float64), _alpha=None,
@@ -312,9 +310,8 @@ def test_from_prior_is_conditioning_the_prior_in_chunks():
                                (whole.chol_s @ whole.chol_s.mT).numpy(), atol=1e-8)
 
 
-def test_optimum_every_sets_q_during_training():
-    online = _map(optimum_every=10)
-    online.add_beams(*_beams(2000))
-    online.train(35)
-    assert online.variational_optima == 3
-    assert all(v == 0 for v in online.events.values())
+def test_a_bad_bin_is_refused():
+    online = _map()
+    online.add_beams(*_beams(100))
+    with pytest.raises(ConfigError):
+        online.set_variational_optimum(bin_side=0.0)

@@ -127,15 +127,6 @@ class MapConfig:
         dtype: ``float32`` or ``float64``.
         prediction_batch: points per batch when predicting; 0 picks it by device (see
             :meth:`prediction_rows`).
-        optimum_every: every this many optimiser steps, set the variational distribution to
-            its closed-form optimum under the ELBO (:meth:`OnlineMap.set_variational_optimum`;
-            0: never). Adam follows the ELBO's optimum over q(u) with a lag: with a small
-            ``inducing_step`` the covariance contracted before the mean caught up and σ was
-            overconfident 5-40 m beside the swaths (docs/design.md, "The map at its optimum").
-        optimum_bin: that optimum pools the beams in square bins of this side, in inducing
-            spacings ``sqrt(area / num_inducing)`` (the shortest lengthscale allowed), each at
-            its centroid with its mean elevation: exact but for the kernel's change across a
-            bin, and it costs the bins' number, not the beams'.
         training_loss: ``gpytorch`` (default): GPyTorch's ``VariationalELBO`` itself;
             ``direct``: the ELBO computed by :mod:`bathyplan.map.elbo`, GPyTorch's to rounding
             at about 0.8x of its time a step, whose campaign (campaign-v13) did worse on
@@ -166,8 +157,6 @@ class MapConfig:
     device: str = "cpu"
     dtype: str = "float32"
     prediction_batch: int = 0
-    optimum_every: int = 0
-    optimum_bin: float = 0.125
     training_loss: str = "gpytorch"
 
     def __post_init__(self) -> None:
@@ -175,12 +164,6 @@ class MapConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"MapConfig.{name} must be a positive integer, got {value!r}")
-        if not isinstance(self.optimum_every, int) or self.optimum_every < 0:
-            raise ConfigError(f"MapConfig.optimum_every must be 0 (never) or a positive number "
-                              f"of steps, got {self.optimum_every!r}")
-        if not (math.isfinite(self.optimum_bin) and self.optimum_bin > 0):
-            raise ConfigError(f"MapConfig.optimum_bin must be positive, got "
-                              f"{self.optimum_bin!r}")
         if not isinstance(self.prediction_batch, int) or self.prediction_batch < 0:
             raise ConfigError(f"MapConfig.prediction_batch must be 0 (by device) or a positive "
                               f"integer, got {self.prediction_batch!r}")
@@ -407,7 +390,6 @@ class OnlineMap:
         self.steps = 0
         self.events = {"rejected_beams": 0, "cholesky_retries": 0, "restored_states": 0,
                        "nonfinite_losses": 0}
-        self.variational_optima = 0  # times set_variational_optimum set q (not a fallback)
         self.last_loss = math.nan
         # Called after every optimiser step with the map: a diagnostic hook (examples/
         # refit_run.py --trace), which sees the iterate where checkpoints see the average.
@@ -559,8 +541,6 @@ class OnlineMap:
             self.steps += 1
             if self.steps % _AVERAGE_EVERY == 0:
                 self._update_average()
-            if self.config.optimum_every and self.steps % self.config.optimum_every == 0:
-                self.set_variational_optimum()
             self.last_loss = float(loss.detach())
             if self.step_observer is not None:
                 self.step_observer(self)
@@ -568,24 +548,35 @@ class OnlineMap:
                 self._good_state = self._state()
         return steps
 
-    def set_variational_optimum(self) -> None:
+    def set_variational_optimum(self, bin_side: float = 0.125) -> None:
         """Set q(u) to its closed-form optimum under the training ELBO, in the iterate and the
-        average alike.
+        average alike: a diagnostic of how far the optimiser is from it (``examples/
+        map_at_optimum.py``). Training never calls it: a map kept at its optimum was measured
+        less calibrated than the default, not more (docs/design.md, "The map at its optimum").
 
         The optimum for the averaged inducing points and hyperparameters (what predictions
         use), over every beam so far, each input drawn once from its N(x_j, Omega_j) as a
         training step draws it: the expectation over minibatches of the ELBO's likelihood term
         is ``num_data / N`` times its sum over all beams, so each beam weighs ``num_data / N``.
-        The beams are pooled in bins of ``optimum_bin`` inducing spacings
-        (:meth:`SparsePosterior.from_prior`). Adam's moments of q are cleared: they point at
-        where q was. Natural-gradient maps are left alone (their distribution is
-        parameterised otherwise). Does nothing before the first beam.
+        Adam's moments of q are cleared: they point at where q was. Natural-gradient maps are
+        left alone (their distribution is parameterised otherwise). Does nothing before the
+        first beam.
+
+        Args:
+            bin_side: the beams are pooled in square bins of this side, in inducing spacings
+                ``sqrt(area / num_inducing)`` (the shortest lengthscale allowed), each at its
+                centroid with its mean elevation (:meth:`SparsePosterior.from_prior`): exact
+                but for the kernel's change across a bin, and it costs the bins' number, not
+                the beams'.
         """
+        if not (math.isfinite(bin_side) and bin_side > 0):
+            raise ConfigError(f"set_variational_optimum: bin_side must be positive, got "
+                              f"{bin_side!r}")
         distribution = self.model.variational_strategy._variational_distribution
         if self._size == 0 or not isinstance(
                 distribution, gpytorch.variational.CholeskyVariationalDistribution):
             return
-        x, y, z, count = self._binned_beams()
+        x, y, z, count = self._binned_beams(bin_side)
         posterior = self.posterior(torch.float64)
         weights = count * (self._elbo_num_data() / self._size)
         optimum = posterior.from_prior(x, y, z, posterior.noise, weights)
@@ -598,14 +589,14 @@ class OnlineMap:
         self._average[prefix + _CHOLESKY] = _covariance(factor.detach())
         for param in (mean, factor):
             self.optimizer.state.pop(param, None)
-        self.variational_optima += 1
 
-    def _binned_beams(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Every beam, its input drawn once, pooled in square bins of ``optimum_bin`` inducing
+    def _binned_beams(self, bin_side: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every beam, its input drawn once, pooled in square bins of ``bin_side`` inducing
         spacings: (k,) centroids x, y in the local frame (m), mean standardised elevations and
         beam counts of the k bins that hold a beam."""
         x0, y0, x1, y1 = self.bounds
-        side = self.config.optimum_bin * math.sqrt((x1 - x0) * (y1 - y0)
+        side = bin_side * math.sqrt((x1 - x0) * (y1 - y0)
                                                    / self.config.num_inducing) / self.scale
         pad = 4  # bins beyond the box for drawn inputs that fall outside; farther are clipped
         shape = (np.ceil(np.array([x1 - x0, y1 - y0]) / self.scale / side).astype(int)

@@ -143,8 +143,6 @@ def run_to_folder(
             "rmse0_m": round(rows[0].rmse_m, 6), "rmse_final_m": round(rows[-1].rmse_m, 6),
             "mean_sigma_final_m": round(rows[-1].mean_sigma_m, 6),
             "train_steps": mapper.map.steps, "map_events": dict(mapper.map.events),
-            # Not an event: how often the map set q to its optimum ([map] optimum_every).
-            "variational_optima": getattr(mapper.map, "variational_optima", 0),
             "final_error_by_beam_distance": mapper.error_by_beam_distance(),
         }
         if figures:
