@@ -362,7 +362,6 @@ class SparsePosterior:
         return replace(self, mean_v=mean_v.to(self.dtype), chol_s=chol_s.to(self.dtype),
                        _alpha=None, _a=None, _cast={})
 
-
     def from_prior(self, x: np.ndarray, y: np.ndarray, values: np.ndarray, noise: float,
                    weights: np.ndarray | None = None) -> SparsePosterior:
         """The prior q(v) = N(0, I) conditioned on many observations: the closed-form optimum

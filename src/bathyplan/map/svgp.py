@@ -470,8 +470,9 @@ class OnlineMap:
                 torch.as_tensor(z, dtype=self.dtype, device=self.device))
 
     def _draw(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Beams ``idx``: (n, 2) normalised inputs, each drawn from N(x_j, Omega_j) with
-        uncertain inputs, and (n,) standardised elevations, float64."""
+        """Beams ``idx``: (n, 2) normalised inputs (float64), each drawn from N(x_j, Omega_j)
+        with uncertain inputs, and (n,) standardised elevations (float32, as they always were
+        standardised: a change of rounding would change every run)."""
         xy = self._x[idx].astype(np.float64)
         if self.config.uncertain_inputs:
             a, b, c = (self._omega[idx, k].astype(np.float64) for k in range(3))
@@ -480,7 +481,7 @@ class OnlineMap:
             l22 = np.sqrt(np.clip(c - l21**2, 0.0, None))
             eps = self._rng.standard_normal((len(idx), 2))
             xy = xy + np.stack([l11 * eps[:, 0], l21 * eps[:, 0] + l22 * eps[:, 1]], 1)
-        z = (self._z[idx].astype(np.float64) - self.output_mean) / self.output_scale
+        z = (self._z[idx] - self.output_mean) / self.output_scale
         return xy, z
 
     def _elbo_num_data(self) -> int:
@@ -596,8 +597,8 @@ class OnlineMap:
         spacings: (k,) centroids x, y in the local frame (m), mean standardised elevations and
         beam counts of the k bins that hold a beam."""
         x0, y0, x1, y1 = self.bounds
-        side = bin_side * math.sqrt((x1 - x0) * (y1 - y0)
-                                                   / self.config.num_inducing) / self.scale
+        spacing = math.sqrt((x1 - x0) * (y1 - y0) / self.config.num_inducing)
+        side = bin_side * spacing / self.scale
         pad = 4  # bins beyond the box for drawn inputs that fall outside; farther are clipped
         shape = (np.ceil(np.array([x1 - x0, y1 - y0]) / self.scale / side).astype(int)
                  + 2 * pad)
