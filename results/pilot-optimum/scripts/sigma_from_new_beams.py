@@ -19,20 +19,29 @@ from bathyplan.survey.mapping import BeamDistance, GroundTruthEvaluator, depth_s
 from bathyplan.survey.outputs import read_recorded_beams
 
 
+class Checkpoints:
+    """A run's checkpoints: the beams recorded by each and the map at each."""
+
+    def __init__(self, run):
+        self.run = run
+        self.scenario, self.config = load_run_scenario(run)
+        self.metrics = read_metrics(run / "metrics.csv")
+
+    def beams_at(self, d):
+        return int(self.metrics["beams"][np.isclose(self.metrics["distance_m"], d)][0])
+
+    def map_at(self, d):
+        online = make_map(self.scenario, self.config)
+        online.load(self.run / "checkpoints" / f"map_{d:08.1f}m.pt")
+        return online
+
+
 def main():
     run, dist = Path(sys.argv[1]), float(sys.argv[2])
     window = float(sys.argv[3]) if len(sys.argv) > 3 else 200.0
-    scenario, config = load_run_scenario(run)
-    metrics = read_metrics(run / "metrics.csv")
-
-    def beams_at(d):
-        return int(metrics["beams"][np.isclose(metrics["distance_m"], d)][0])
-
-    def map_at(d):
-        online = make_map(scenario, config)
-        online.load(run / "checkpoints" / f"map_{d:08.1f}m.pt")
-        return online
-
+    checkpoints = Checkpoints(run)
+    scenario, config = checkpoints.scenario, checkpoints.config
+    beams_at, map_at = checkpoints.beams_at, checkpoints.map_at
     recorded = read_recorded_beams(run)
     start, end = beams_at(dist - window), beams_at(dist)
     pick = np.random.default_rng(0).choice(np.arange(start, end), min(20_000, end - start),

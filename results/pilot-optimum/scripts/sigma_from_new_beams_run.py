@@ -12,10 +12,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from sigma_from_new_beams import Checkpoints
 
-from bathyplan.registry import make_map
-from bathyplan.survey.evaluate import load_run_scenario
-from bathyplan.survey.mapping import BeamDistance, GroundTruthEvaluator, depth_sigma, read_metrics
+from bathyplan.survey.mapping import BeamDistance, GroundTruthEvaluator, depth_sigma
 from bathyplan.survey.outputs import read_recorded_beams
 
 STEP_M, MEMORY = 100.0, 4
@@ -23,22 +22,15 @@ STEP_M, MEMORY = 100.0, 4
 
 def main():
     run = Path(sys.argv[1])
-    scenario, config = load_run_scenario(run)
-    metrics = read_metrics(run / "metrics.csv")
+    checkpoints = Checkpoints(run)
+    scenario, config, metrics = checkpoints.scenario, checkpoints.config, checkpoints.metrics
+    beams_at, map_at = checkpoints.beams_at, checkpoints.map_at
     until = float(sys.argv[2]) if len(sys.argv) > 2 else float(metrics["distance_m"][-1])
     recorded = read_recorded_beams(run)
     ev = GroundTruthEvaluator(scenario, config.metrics.stride, config.metrics.sigma_stride)
     x, y = ev.x[ev.sigma_cells], ev.y[ev.sigma_cells]
     truth = ev.truth[ev.sigma_cells]
     rng = np.random.default_rng(0)
-
-    def beams_at(d):
-        return int(metrics["beams"][np.isclose(metrics["distance_m"], d)][0])
-
-    def map_at(d):
-        online = make_map(scenario, config)
-        online.load(run / "checkpoints" / f"map_{d:08.1f}m.pt")
-        return online
 
     needed = []  # per window: the latent-sigma factor each of its sampled beams needs
     least = [1.0, 1.0]
