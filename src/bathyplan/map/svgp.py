@@ -597,8 +597,7 @@ class OnlineMap:
         spacings: (k,) centroids x, y in the local frame (m), mean standardised elevations and
         beam counts of the k bins that hold a beam."""
         x0, y0, x1, y1 = self.bounds
-        spacing = math.sqrt((x1 - x0) * (y1 - y0) / self.config.num_inducing)
-        side = bin_side * spacing / self.scale
+        side = bin_side * self.lengthscale_bounds_m[0] / self.scale  # [0]: the spacing
         pad = 4  # bins beyond the box for drawn inputs that fall outside; farther are clipped
         shape = (np.ceil(np.array([x1 - x0, y1 - y0]) / self.scale / side).astype(int)
                  + 2 * pad)
