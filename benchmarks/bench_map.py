@@ -2,7 +2,8 @@
 
 (a) milliseconds per training step, with uncertain inputs (GPyTorch's ELBO, the default), with
     the map's direct ELBO (``map/elbo.py``, ``[map] training_loss = "direct"``) and with
-    deterministic inputs;
+    deterministic inputs, and this host's float32 rates of the step's two dense kernels (a
+    product and a triangular solve), which set what a step can cost here;
 (b) prediction time for 10^6 points: ours against GPyTorch's own posterior (baseline), same map,
     and in the device's batches against batches of 65,536 (the default before 2026-12-16);
 (c) the whole lawn-mower surveys of sh2007-5ha and sh2007-10ha with the online map, this checkout
@@ -151,6 +152,34 @@ def _part_a(scenario, beams, device: str) -> None:
         print(f"    {label:<30} {median:7.2f} ms/step (median of 7 x 40)")
     print(f"    the direct ELBO (map/elbo.py, [map] training_loss = \"direct\") against "
           f"GPyTorch's (the default): {medians[1] / medians[0]:.2f}x")
+    if device == "cpu":
+        _host_linear_algebra()
+
+
+def _host_linear_algebra() -> None:
+    """The two dense kernels a training step is made of, on this host, in float32: the
+    (1024 x 250) x (250 x 250) product and the (250 x 250) triangular solve against 250 x 1024
+    (K_uu's factor against K_uf). A step's milliseconds mean little without them: MKL's solve
+    was measured at a fifth of its product's rate on an AMD EPYC (docs/design.md, "What a
+    training step costs on this host")."""
+    generator = torch.Generator().manual_seed(0)
+    a = torch.randn(1024, 250, generator=generator)
+    b = torch.randn(250, 250, generator=generator)
+    factor = torch.linalg.cholesky(b @ b.mT + 250 * torch.eye(250))
+    rhs = torch.randn(250, 1024, generator=generator)
+    rates = {}
+    for label, work, run in (("product", 1024 * 250 * 250, lambda: a @ b),
+                             ("triangular solve", 1024 * 250 * 250 / 2,
+                              lambda: torch.linalg.solve_triangular(factor, rhs, upper=False))):
+        spent = []
+        for _ in range(31):
+            t0 = time.perf_counter()
+            run()
+            spent.append(time.perf_counter() - t0)
+        rates[label] = work / statistics.median(spent) / 1e9
+    print(f"    this host, float32: product {rates['product']:.1f} GFMA/s, triangular solve "
+          f"{rates['triangular solve']:.1f} GFMA/s ({rates['triangular solve'] / rates['product']:.2f}"
+          f" of the product's rate)")
 
 
 def _part_b(scenario, beams, quick: bool, device: str) -> None:
