@@ -19,9 +19,14 @@ excursions"); the trace sees the iterate.
 ``--map-seed`` trains the same map from another seed (its initial inducing points and its
 minibatches): how much a map of the same beams varies by chance alone.
 
+``--until METRES`` stops after the last batch that ends within METRES of the start (a part of
+a long run, e.g. the opening round, whose path no map changes), and ``--save-map`` writes the
+refitted map's state (``map.pt`` in ``--out``, ``OnlineMap.save``) for a later look at it.
+
 Without ``--map`` or ``--map-seed`` the refit repeats the survey's map (the ``fixed`` clock trains it the same
 number of steps on the same minibatches): the script then exits with status 1 if its
-``metrics.csv`` differs from the run's, since the comparison would mean nothing.
+``metrics.csv`` differs from the run's (from its first rows, with ``--until``), since the
+comparison would mean nothing.
 """
 
 from __future__ import annotations
@@ -102,13 +107,17 @@ class StepTrace:
 
 
 def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = None,
-          trace: StepTrace | None = None) -> tuple[np.ndarray, dict[str, int]]:
+          trace: StepTrace | None = None, until: float = math.inf, save_map: Path | None = None
+          ) -> tuple[np.ndarray, dict[str, int]]:
     """The refitted map's metric table (the rows of ``metrics.csv``) and its map events.
 
     Args:
         map_seed: seeds the map's initialisation and minibatches (default: the run's seed, as
             the survey seeded it).
         trace: observes every training step (``--trace``).
+        until: stop after the last batch that ends within this many metres (``--until``);
+            the table then ends at the last checkpoint before it, with no final row.
+        save_map: where to write the refitted map's state at the end (``--save-map``).
     """
     scenario, config = load_run_scenario(run_dir)
     config = dataclasses.replace(config, map=dataclasses.replace(config.map, **overrides))
@@ -133,6 +142,8 @@ def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = No
         x, y, z, omega = (a[first:last] for a in (beams.x, beams.y, beams.z, beams.omega))
         session.add_beams(x, y, z, omega)
         distance = pings * ds
+        if distance > until:
+            break
         k = int(np.argmin(np.abs(original["distance_m"] - distance)))
         coverage = float(original["coverage"][k]) if abs(original["distance_m"][k] - distance) \
             < 1e-2 else float("nan")
@@ -143,8 +154,13 @@ def refit(run_dir: Path, overrides: dict[str, object], map_seed: int | None = No
         mapper.before_training(event)
         session.train_for(duration)
         mapper(event)
-    mapper.finish(float(original["distance_m"][-1]), float(original["time_s"][-1]),
-                  float(original["coverage"][-1]))
+    else:
+        mapper.finish(float(original["distance_m"][-1]), float(original["time_s"][-1]),
+                      float(original["coverage"][-1]))
+    if save_map is not None:
+        if not isinstance(online_map, OnlineMap):
+            raise ConfigError("--save-map needs the svgp-ui map")
+        online_map.save(save_map)
     return mapper.table(), dict(online_map.events)
 
 
@@ -159,26 +175,37 @@ def main(argv: list[str] | None = None) -> int:
                              "the run's seed: how much the same beams' map varies by chance")
     parser.add_argument("--trace", type=int, default=None, metavar="STEP",
                         help="write trace.csv: each training step's diagnostics from STEP on")
+    parser.add_argument("--until", type=float, default=math.inf, metavar="METRES",
+                        help="stop after the last batch that ends within METRES")
+    parser.add_argument("--save-map", action="store_true",
+                        help="write the refitted map's state as map.pt in --out")
     args = parser.parse_args(argv)
+    if not args.until > 0:
+        parser.error("--until must be positive")
     trace = None if args.trace is None else StepTrace(args.trace)
     try:
         _, config = load_run_scenario(args.run_dir)
         overrides = map_overrides(args.map, config.map)
-        table, events = refit(args.run_dir, overrides, args.map_seed, trace)
+        args.out.mkdir(parents=True, exist_ok=True)
+        table, events = refit(args.run_dir, overrides, args.map_seed, trace, args.until,
+                              args.out / "map.pt" if args.save_map else None)
     except (BathyplanError, OSError, KeyError, TypeError) as exc:
         print(f"error: cannot refit {args.run_dir}: {exc}", file=sys.stderr)
         return 2
-    args.out.mkdir(parents=True, exist_ok=True)
     write_metrics(table, args.out / "metrics.csv")
     if trace is not None:
         np.savetxt(args.out / "trace.csv", np.array(trace.rows).reshape(-1, len(TRACE_COLUMNS)),
                    delimiter=",", header=",".join(TRACE_COLUMNS), comments="", fmt="%.6g")
     refitted = read_metrics(args.out / "metrics.csv")
     original = read_metrics(args.run_dir / "metrics.csv")
-    print(f"final RMSE {refitted['rmse_m'][-1]:.6f} m (the run: {original['rmse_m'][-1]:.6f} m), "
-          f"within 2 sigma {refitted['within_2sigma'][-1]:.4f}, map events {events}")
+    last = len(refitted["distance_m"]) - 1  # the run's own row at that distance
+    print(f"RMSE at {refitted['distance_m'][last]:.0f} m {refitted['rmse_m'][last]:.6f} m (the "
+          f"run: {original['rmse_m'][last]:.6f} m), within 2 sigma "
+          f"{refitted['within_2sigma'][last]:.4f}, map events {events}")
     if not overrides and args.map_seed is None:
-        same = all(np.array_equal(refitted[k], original[k], equal_nan=True) for k in original)
+        rows = len(refitted["distance_m"])
+        same = all(np.array_equal(refitted[k], original[k][:rows], equal_nan=True)
+                   for k in original)
         if not same:
             print("the refit differs from the survey's map: a comparison would mean nothing",
                   file=sys.stderr)

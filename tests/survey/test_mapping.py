@@ -117,6 +117,14 @@ def test_cli_survey_writes_metrics_map_and_evaluate_recomputes(tmp_path, capsys)
     trace = np.genfromtxt(tmp_path / "same" / "trace.csv", delimiter=",", names=True)
     assert len(trace) == summary["train_steps"] and np.all(np.isfinite(trace["least_gap_m"]))
     assert np.all(trace["largest_move_m"] >= 0) and np.all(trace["kuu_least_eigenvalue"] > -1e-6)
+    # Cut half way, it repeats the run's first rows and leaves the map's state behind.
+    half = float(metrics["distance_m"][len(metrics["distance_m"]) // 2])
+    assert refit.main([str(out), "--out", str(tmp_path / "cut"), "--until", str(half),
+                       "--save-map"]) == 0
+    assert "identical to the survey's" in capsys.readouterr().out
+    cut = read_metrics(tmp_path / "cut" / "metrics.csv")
+    assert 1 < len(cut["distance_m"]) < len(metrics["distance_m"])
+    assert cut["distance_m"][-1] <= half and (tmp_path / "cut" / "map.pt").stat().st_size > 0
     assert refit.main([str(out), "--out", str(tmp_path / "other"), "--map", "num_inducing=8",
                        "--map", "training_loss=direct"]) == 0
     other = read_metrics(tmp_path / "other" / "metrics.csv")

@@ -1,9 +1,10 @@
-"""Where the refits of campaign-v20's sh2007-10ha seed 1 (refit_until.py ... 1200) err: RMSE,
+"""Where the refits of campaign-v20's sh2007-10ha seed 1 (examples/refit_run.py ...
+--until 1200 --save-map) err: RMSE,
 share within 2 sigma and mean sigma against its beams up to 1,150 m, the RMS error and share
 of the squared error by distance to the nearest beam, and the mean of the cells 50 m or more
 from every beam against the chart's centre (and the truth's).
 
-    [OPTIMUM=1] python where_error.py MAPDIR...     (each MAPDIR holds refit_until.py's map.pt)
+    [OPTIMUM=1] python where_error.py MAPDIR...   (each MAPDIR holds the refit's map.pt)
 
 OPTIMUM=1 first sets q(u) to its ELBO optimum on those beams (OnlineMap.set_variational_optimum)."""
 import sys
