@@ -35,7 +35,10 @@ settings in TOML syntax) adds one more planner, e.g. ``--variant 'batch_siblings
 The planner is given the warm-up's beams, so its coverage belief (unswept seabed valued by the
 relief beside it) is active as in a survey; ``--no-beams`` plans without it. Plans cost more
 later in a survey and on larger areas than after a short warm-up on 5 ha: ``--scenario
-sh2007-10ha --warmup 3000`` measures that case.
+sh2007-10ha --warmup 3000`` measures that case. A survey's own plans cost more still: on
+campaign-v20's sh2007-10ha runs, replayed on an idle host, the tree's optimisations take about
+twice this benchmark's (``results/idle-replay``). The issue's t_r target is judged on a
+campaign's plans; ``examples/replay_run.py RUN --out R`` times a finished run's plans again.
 """
 
 from __future__ import annotations
