@@ -10,6 +10,7 @@ parameter's gradient (median and largest over the minibatches), of each inducing
 (95th percentile and largest over the points), and, on the last minibatch, the absolute errors
 beside the exact gradients' sizes (Adam's eps is 1e-4)."""
 import copy, sys
+import gpytorch
 import numpy as np, torch
 from bathyplan.config import RunConfig
 from bathyplan.map import elbo
@@ -35,7 +36,6 @@ def grads(model, lik, x, z, loss_kind, n):
     if loss_kind == "direct":
         loss = elbo.variational_elbo_loss(model, lik, x, z, n)
     else:
-        import gpytorch
         mll = gpytorch.mlls.VariationalELBO(lik, model, num_data=n)
         loss = -mll(model(x), z)
     loss.backward()
@@ -49,7 +49,6 @@ n = m._elbo_num_data()
 rows = {}
 for trial in range(20):
     x, z = m._minibatch()
-    import gpytorch
     j = gpytorch.settings.variational_cholesky_jitter.value(torch.float32)
     with gpytorch.settings.variational_cholesky_jitter(float_value=j, double_value=j):
         ref = grads(m64, l64, x.double(), z.double(), "gpytorch", n)
