@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from bathyplan.map.base import mean_elevation, standardised_mean
-from bathyplan.map.posterior import PointSet
+from bathyplan.map.posterior import PointSet, PosteriorStack
 from bathyplan.map.svgp import MapConfig, OnlineMap
 from bathyplan.world.area import SurveyArea
 
@@ -131,6 +131,41 @@ def test_the_closed_form_gradient_passes_gradcheck():
                          dtype=torch.float64) * 40.0).requires_grad_(True)
     assert torch.autograd.gradcheck(lambda p: posterior.joint(p, closed_form_gradient=True),
                                     (points,))
+
+
+def test_a_stacks_closed_form_gradient_is_autograds_row_by_row_and_passes_gradcheck():
+    """Each row of a batch on its own conditioning: the closed form's values are autograd's
+    path's to rounding, and so is its gradient, with coincident points in the batch."""
+    online = _prior_map()
+    base = online.posterior()
+    maps = [base.condition(*_data(60, seed)[:2], _data(60, seed)[2] + 15.0) for seed in (5, 6)]
+    stack = PosteriorStack(maps)
+    generator = torch.Generator().manual_seed(3)
+    points = torch.rand(4, 3, 2, generator=generator, dtype=torch.float64) * 45.0
+    points[:, 1] = points[:, 0]
+    which = torch.tensor([0, 1, 1, 0])
+    weights = [torch.randn(4, 3, generator=generator, dtype=torch.float64),
+               torch.randn(4, 3, 3, generator=generator, dtype=torch.float64)]
+    results = []
+    for closed_form in (False, True):
+        x = points.clone().requires_grad_(True)
+        mean, cov = stack.joint_relative(x, which, closed_form_gradient=closed_form)
+        ((mean * weights[0]).sum() + (cov * weights[1]).sum()).backward()
+        results.append((mean.detach(), cov.detach(), x.grad))
+    (mean0, cov0, grad0), (mean1, cov1, grad1) = results
+    np.testing.assert_allclose(mean1, mean0, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(cov1, cov0, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(grad1, grad0, rtol=1e-10, atol=1e-13)
+    assert grad0.abs().max() > 1e-3
+    # Row by row, the stack is each map's own joint posterior.
+    for row, k in enumerate(which.tolist()):
+        alone_mean, alone_cov = maps[k].joint_relative(points[row], closed_form_gradient=True)
+        np.testing.assert_allclose(mean1[row], alone_mean, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(cov1[row], alone_cov, rtol=0, atol=1e-13)
+    x = (torch.rand(2, 3, 2, generator=generator, dtype=torch.float64) * 40.0
+         ).requires_grad_(True)
+    assert torch.autograd.gradcheck(
+        lambda p: stack.joint_relative(p, torch.tensor([1, 0]), closed_form_gradient=True), (x,))
 
 
 def test_mean_only_predictions_are_the_full_predictions_means_to_the_bit():

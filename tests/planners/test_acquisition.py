@@ -198,10 +198,13 @@ def _conditioned(posterior, x0):
     return posterior.condition(x, y, posterior.predict_standardised(x, y)[0])
 
 
-@pytest.mark.parametrize("mean_term", ["none", "signed"])
-def test_stacked_qucb_gives_botorchs_penalised_qucb_on_each_map(posterior, mean_term):
+@pytest.mark.parametrize(("mean_term", "closed_form"),
+                         [("none", False), ("signed", False), ("none", True)])
+def test_stacked_qucb_gives_botorchs_penalised_qucb_on_each_map(posterior, mean_term,
+                                                                closed_form):
     """Rows of one batch, each on its own map, with its own samples and disc: the values and
-    gradients of BoTorch's acquisition on that map alone, to rounding."""
+    gradients of BoTorch's acquisition on that map alone, to rounding (and so with the joint
+    posterior's closed-form gradient)."""
     maps = [posterior, _conditioned(posterior, 30.0), _conditioned(posterior, 70.0)]
     discs = [(20.0, 20.0, 15.0), (60.0, 40.0, 30.0), (80.0, 70.0, 10.0)]
     seeds = [3, 4, 5]
@@ -212,7 +215,7 @@ def test_stacked_qucb_gives_botorchs_penalised_qucb_on_each_map(posterior, mean_
                            for s in seeds])
     x = points.clone().requires_grad_(True)
     value = stacked_qucb(PosteriorStack(maps), x, which, samples, 100.0, mean_term,
-                         torch.tensor(discs, dtype=torch.float64))
+                         torch.tensor(discs, dtype=torch.float64), closed_form)
     (gradient,) = torch.autograd.grad(value.sum(), x)
     for row, k in enumerate(which.tolist()):
         reference = PenalizedAcquisitionFunction(

@@ -103,7 +103,8 @@ class _JointPosterior(torch.autograd.Function):
     evaluation in their overhead; this backward is five.
 
     Forward: x (..., q, 2), z (m, 2), alpha (m,), A (m, m) -> mean (..., q), cov (..., q, q).
-    Only x gets a gradient.
+    A stack of posteriors (:class:`PosteriorStack`) passes one alpha (b, m) and one A (b, m, m)
+    per row of a (b, q, 2) batch. Only x gets a gradient.
     """
 
     @staticmethod
@@ -113,8 +114,11 @@ class _JointPosterior(torch.autograd.Function):
         k_xu, w_xu = _matern52_and_slope(diff_xu, lengthscale, outputscale)
         k_xx, w_xx = _matern52_and_slope(diff_xx, lengthscale, outputscale)
         ka = k_xu @ a
-        ctx.save_for_backward(diff_xu, diff_xx, w_xu, w_xx, ka, alpha)
-        return constant + k_xu @ alpha, k_xx + ka @ k_xu.mT
+        # Per-row weights as (b, 1, m), so the backward's product broadcasts as the shared one's.
+        alpha_rows = alpha if alpha.dim() == 1 else alpha.unsqueeze(-2)
+        ctx.save_for_backward(diff_xu, diff_xx, w_xu, w_xx, ka, alpha_rows)
+        mean = k_xu @ alpha if alpha.dim() == 1 else (k_xu @ alpha.unsqueeze(-1)).squeeze(-1)
+        return constant + mean, k_xx + ka @ k_xu.mT
 
     @staticmethod
     def backward(ctx, grad_mean, grad_cov):  # type: ignore[override]
@@ -436,13 +440,15 @@ class PosteriorStack:
         self._alpha = torch.stack([t[2] for t in terms])  # (N, m)
         self._a = torch.stack([t[3] for t in terms])  # (N, m, m)
 
-    def joint_relative(self, points: torch.Tensor, which: torch.Tensor
-                       ) -> tuple[torch.Tensor, torch.Tensor]:
+    def joint_relative(self, points: torch.Tensor, which: torch.Tensor,
+                       closed_form_gradient: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint posterior of each row on its own posterior, relative units.
 
         Args:
             points: (b, q, 2) local points, m, float64.
             which: (b,) index of each row's posterior.
+            closed_form_gradient: differentiate through one node with the closed-form
+                backward (:class:`_JointPosterior`), as :meth:`SparsePosterior.joint` does.
 
         Returns:
             mean (b, q) and covariance (b, q, q), as :meth:`SparsePosterior.joint_relative`
@@ -450,6 +456,11 @@ class PosteriorStack:
         """
         p = self.first
         x = (points - self._origin) / p.scale
+        if closed_form_gradient:
+            mean, cov = _JointPosterior.apply(x, self._inducing, self._alpha[which],
+                                              self._a[which], p.lengthscale, p.outputscale,
+                                              0.0)
+            return mean / p.prior_std, cov / p.outputscale
         k_xu = matern52(x, self._inducing, p.lengthscale, p.outputscale)
         k_xx = matern52(x, x, p.lengthscale, p.outputscale)
         mean = (k_xu @ self._alpha[which].unsqueeze(-1)).squeeze(-1)

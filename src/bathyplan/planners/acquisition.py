@@ -353,7 +353,7 @@ class UCBProblem:
 
 def stacked_qucb(stack: PosteriorStack, points: torch.Tensor, which: torch.Tensor,
                  base_samples: torch.Tensor, beta: float, mean_term: str,
-                 discs: torch.Tensor) -> torch.Tensor:
+                 discs: torch.Tensor, closed_form_gradient: bool = False) -> torch.Tensor:
     """The penalised qUCB of :func:`optimise_ucb` (BoTorch's ``qUpperConfidenceBound`` inside
     ``PenalizedAcquisitionFunction``), each row on its own map, computed on plain tensors.
 
@@ -363,11 +363,13 @@ def stacked_qucb(stack: PosteriorStack, points: torch.Tensor, which: torch.Tenso
         which: (b,) each row's map in ``stack``.
         base_samples: (N, n, q) standard normal samples of each map's sampler.
         discs: (N, 3) each map's excluded disc (x, y, radius).
+        closed_form_gradient: the joint posterior's gradient in closed form
+            (:meth:`~bathyplan.map.posterior.PosteriorStack.joint_relative`).
 
     Returns:
         (b,) acquisition values; equal to BoTorch's to rounding (tests/planners/test_acquisition).
     """
-    mean, covariance = stack.joint_relative(points, which)
+    mean, covariance = stack.joint_relative(points, which, closed_form_gradient)
     q = covariance.shape[-1]
     covariance = covariance + _JITTER * torch.eye(q, dtype=covariance.dtype)
     root = psd_safe_cholesky(covariance)  # (b, q, q)
@@ -383,7 +385,7 @@ def stacked_qucb(stack: PosteriorStack, points: torch.Tensor, which: torch.Tenso
 def optimise_qucb_together(
     problems: list[UCBProblem], beta: float, q: int, num_restarts: int = 4,
     raw_samples: int = 128, maxiter: int = 50, mc_samples: int = 128, mean_term: str = "none",
-    log: OptimiserLog | None = None, mc_ftol: float = 0.0,
+    log: OptimiserLog | None = None, mc_ftol: float = 0.0, closed_form_gradient: bool = False,
 ) -> list[np.ndarray]:
     """:func:`optimise_ucb` (q > 1, no pending points) for several maps of one map at once.
 
@@ -394,7 +396,7 @@ def optimise_qucb_together(
     only way one set of bounds fits every box), so its iterations differ from
     :func:`optimise_ucb`'s in metres. A problem with a restart that fails (not the iteration
     limit) is optimised again alone by :func:`optimise_ucb`, with BoTorch's own retry, and
-    counted as retried.
+    counted as retried. ``closed_form_gradient`` applies to the batch and to every retry.
 
     Returns:
         per problem, (k, 2) candidates, k <= q (points inside its excluded disc dropped).
@@ -429,7 +431,8 @@ def optimise_qucb_together(
         u = torch.from_numpy(x).view(-1, q, 2).requires_grad_(True)
         rows = owner[batch_indices]
         points = low[rows, None, :] + u * width[rows, None, :]
-        value = stacked_qucb(stack, points, rows, base_samples, beta, mean_term, discs)
+        value = stacked_qucb(stack, points, rows, base_samples, beta, mean_term, discs,
+                             closed_form_gradient)
         (gradient,) = torch.autograd.grad(value.sum(), u)
         log.evaluations += 1
         return -value.detach().numpy(), -gradient.reshape(len(x), -1).numpy()
@@ -448,7 +451,8 @@ def optimise_qucb_together(
             candidates, _ = optimise_ucb(problem.posterior, problem.bounds, beta, q,
                                          problem.seed, num_restarts, raw_samples, maxiter,
                                          mc_samples, exclude=problem.exclude,
-                                         mean_term=mean_term, log=log, mc_ftol=mc_ftol)
+                                         mean_term=mean_term, log=log, mc_ftol=mc_ftol,
+                                         closed_form_gradient=closed_form_gradient)
             answers.append(candidates)
             continue
         best = int(np.argmax(values[i]))

@@ -599,7 +599,7 @@ class _BOPlanner:
                                self._exclusion(node.pose), self._seed()) for node in nodes]
         optimised = optimise_qucb_together(problems, c.beta, c.q, c.num_restarts,
                                            c.raw_samples, c.maxiter, c.mc_samples, c.mean_term,
-                                           self._log, c.mc_ftol)
+                                           self._log, c.mc_ftol, c.closed_form_gradient)
         return [self._expansion(node, np.vstack([candidates, added]))
                 for node, candidates, (_, added) in zip(nodes, optimised, places, strict=True)]
 

@@ -150,8 +150,8 @@ class BOConfig:
             square), instead of one ``optimize_acqf`` per child: faster, other rounding and
             other iterations, so other decisions (off by default until a campaign has flown
             it; docs/design.md, "Where a plan's time could still go"). Needs q >= 2 and
-            ``frontier_in_batch = "never"``; ``closed_form_gradient`` then applies to the
-            root and the myopic layer only.
+            ``frontier_in_batch = "never"``; ``closed_form_gradient`` applies to the batch
+            too.
     """
 
     objective: str = "ucb"
