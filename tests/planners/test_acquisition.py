@@ -239,7 +239,8 @@ def test_a_stack_refuses_posteriors_of_different_maps(posterior):
         PosteriorStack([posterior, other])
 
 
-def test_optimising_together_improves_on_each_problems_own_starts(posterior):
+@pytest.mark.parametrize("closed_form", [False, True])
+def test_optimising_together_improves_on_each_problems_own_starts(posterior, closed_form):
     """Three problems in one batched L-BFGS-B: each answer lies in its own box, outside its
     disc, and is better on its own map than the best of that problem's own initial conditions
     (L-BFGS-B never ends below where it starts; a restart run on another problem's map would).
@@ -254,7 +255,8 @@ def test_optimising_together_improves_on_each_problems_own_starts(posterior):
                 for m, b, d, seed in zip(maps, boxes, discs, (7, 8, 9), strict=True)]
     log = OptimiserLog()
     together = optimise_qucb_together(problems, 100.0, 3, num_restarts=2, raw_samples=32,
-                                      maxiter=30, mc_samples=64, log=log)
+                                      maxiter=30, mc_samples=64, log=log,
+                                      closed_form_gradient=closed_form)
     assert log.acquisitions == 3 and log.evaluations > 0
     totals = np.zeros(2)
     for problem, answer in zip(problems, together, strict=True):
