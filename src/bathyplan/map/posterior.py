@@ -103,21 +103,27 @@ class _JointPosterior(torch.autograd.Function):
     evaluation in their overhead; this backward is five.
 
     Forward: x (..., q, 2), z (m, 2), alpha (m,), A (m, m) -> mean (..., q), cov (..., q, q).
-    A stack of posteriors (:class:`PosteriorStack`) passes one alpha (b, m) and one A (b, m, m)
-    per row of a (b, q, 2) batch. Only x gets a gradient.
+    A stack of N posteriors (:class:`PosteriorStack`) passes alpha (N, m), A (N, m, m) and
+    ``which`` (b,), each row's posterior, for a (b, q, 2) batch. Only x gets a gradient.
     """
 
     @staticmethod
-    def forward(ctx, x, z, alpha, a, lengthscale, outputscale, constant):  # type: ignore[override]
+    def forward(ctx, x, z, alpha, a, lengthscale, outputscale, constant,  # type: ignore[override]
+                which=None):
         diff_xu = x.unsqueeze(-2) - z  # (..., q, m, 2)
         diff_xx = x.unsqueeze(-2) - x.unsqueeze(-3)  # (..., q, q, 2)
         k_xu, w_xu = _matern52_and_slope(diff_xu, lengthscale, outputscale)
         k_xx, w_xx = _matern52_and_slope(diff_xx, lengthscale, outputscale)
-        ka = k_xu @ a
-        # Per-row weights as (b, 1, m), so the backward's product broadcasts as the shared one's.
-        alpha_rows = alpha if alpha.dim() == 1 else alpha.unsqueeze(-2)
+        if which is None:
+            ka, alpha_rows = k_xu @ a, alpha
+            mean = k_xu @ alpha
+        else:
+            ka = _products_by_posterior(k_xu, a, which)
+            # Per-row weights as (b, 1, m), so the backward's product broadcasts as the
+            # shared one's.
+            alpha_rows = alpha[which].unsqueeze(-2)
+            mean = (k_xu * alpha_rows).sum(-1)
         ctx.save_for_backward(diff_xu, diff_xx, w_xu, w_xx, ka, alpha_rows)
-        mean = k_xu @ alpha if alpha.dim() == 1 else (k_xu @ alpha.unsqueeze(-1)).squeeze(-1)
         return constant + mean, k_xx + ka @ k_xu.mT
 
     @staticmethod
@@ -127,7 +133,22 @@ class _JointPosterior(torch.autograd.Function):
         grad_k = grad_mean.unsqueeze(-1) * alpha + sym @ ka  # (..., q, m)
         grad_x = ((grad_k * w_xu).unsqueeze(-1) * diff_xu).sum(-2)
         grad_x = grad_x + ((sym * w_xx).unsqueeze(-1) * diff_xx).sum(-2)
-        return grad_x, None, None, None, None, None, None
+        return grad_x, None, None, None, None, None, None, None
+
+
+def _products_by_posterior(k_xu: torch.Tensor, a: torch.Tensor, which: torch.Tensor
+                           ) -> torch.Tensor:
+    """``K_xu A_which`` for a batch (b, q, m) whose rows each have their posterior's A among
+    (N, m, m): one product per run of rows on the same posterior. Gathering A row by row
+    (b copies of an (m, m) matrix) cost as much as the products themselves."""
+    q, m = k_xu.shape[-2:]
+    posteriors, counts = torch.unique_consecutive(which, return_counts=True)
+    parts, start = [], 0
+    for k, count in zip(posteriors.tolist(), counts.tolist(), strict=True):
+        rows = k_xu[start:start + count].reshape(count * q, m)
+        parts.append((rows @ a[k]).view(count, q, m))
+        start += count
+    return parts[0] if len(parts) == 1 else torch.cat(parts)
 
 
 def _matern52_and_slope(diff: torch.Tensor, lengthscale: float, outputscale: float
@@ -457,9 +478,8 @@ class PosteriorStack:
         p = self.first
         x = (points - self._origin) / p.scale
         if closed_form_gradient:
-            mean, cov = _JointPosterior.apply(x, self._inducing, self._alpha[which],
-                                              self._a[which], p.lengthscale, p.outputscale,
-                                              0.0)
+            mean, cov = _JointPosterior.apply(x, self._inducing, self._alpha, self._a,
+                                              p.lengthscale, p.outputscale, 0.0, which)
             return mean / p.prior_std, cov / p.outputscale
         k_xu = matern52(x, self._inducing, p.lengthscale, p.outputscale)
         k_xx = matern52(x, x, p.lengthscale, p.outputscale)
