@@ -35,6 +35,7 @@ from bathyplan.registry import make_map, make_planner
 from bathyplan.survey.evaluate import load_run_scenario
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.outputs import read_plans, read_recorded_beams
+from bathyplan.world.sonar import BeamStore
 from bathyplan.world.vehicle import Pose
 
 
@@ -83,18 +84,14 @@ def replan(run: Path, plans: int, variants: list[str]) -> list[list[tuple[float,
         online = make_map(scenario, config, seed=config.survey.seed)
         if not isinstance(online, OnlineMap):
             raise BathyplanError(f"{run}: its map is not the built-in SVGP-UI map")
-        online.add_beams(beams.x[:count], beams.y[:count], beams.z[:count],
-                         beams.omega[:count])
+        # The checkpoint holds all a prediction needs; the beams are the coverage belief's.
         online.load(run / "checkpoints" / f"map_{math.floor(distance / 50.0) * 50.0:08.1f}m.pt")
-        shared = None
+        seen = BeamStore()
+        seen.extend(beams.x[:count], beams.y[:count], beams.z[:count], beams.omega[:count])
         for j, planner_config in enumerate(configs):
             session = LiveSession(scenario.area, make_planner("nonmyopic", scenario,
                                                               planner_config), online)
-            if shared is None:
-                shared = session.beams
-                shared.extend(beams.x[:count], beams.y[:count], beams.z[:count],
-                              beams.omega[:count])
-            session.beams = shared
+            session.beams = seen
             session.plans = plan["index"]
             record = session.next_path(Pose(*plan["start"]), distance=distance,
                                        time_s=plan["time"],
