@@ -197,7 +197,9 @@ class GroundTruthEvaluator:
         self.x, self.y = xs[cols], ys[rows]
         self.truth = bathy.elevation[rows, cols].astype(np.float64)
         step = stride * sigma_stride
-        self.sigma_cells = np.nonzero((rows % step == 0) & (cols % step == 0))[0]
+        on_sigma_grid = (rows % step == 0) & (cols % step == 0)
+        self.sigma_cells = np.nonzero(on_sigma_grid)[0]
+        self._other_cells = np.nonzero(~on_sigma_grid)[0]
 
     def reference_rmse(self, constant: float) -> float:
         """RMSE of the constant map at ``constant`` m (the paper's prior map)."""
@@ -219,9 +221,14 @@ class GroundTruthEvaluator:
                 depth sigma has no slope floor.
         """
         x, y = self.x[self.sigma_cells], self.y[self.sigma_cells]
-        mean, total_std, std = depth_sigma(online_map, x, y, beams)
-        if len(x) < len(self.x):
-            mean = mean_elevation(online_map, self.x, self.y)
+        mean_at_sigma_cells, total_std, std = depth_sigma(online_map, x, y, beams)
+        # The mean of the other cells only: predicting all of them again cost a fifth of a
+        # checkpoint's evaluation (sigma_stride 2).
+        mean = np.empty(len(self.x))
+        mean[self.sigma_cells] = mean_at_sigma_cells
+        if len(self._other_cells):
+            mean[self._other_cells] = mean_elevation(online_map, self.x[self._other_cells],
+                                                     self.y[self._other_cells])
         error = mean - self.truth
         given = online_map.diagnostics()
         diagnostics = {name: float(given.get(name, np.nan)) for name in DIAGNOSTIC_FIELDS}
