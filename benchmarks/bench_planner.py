@@ -26,7 +26,7 @@ and prints the time of each and the largest difference of posterior mean and sig
 With ``--objectives ucb,variance`` the same poses are planned with each path-value objective
 (``[bo] objective``) in turn, and each one's median t_r is printed as a ratio of the first's
 (wall and CPU time, and the tree's optimisations); each ``--variant "key=value, ..."`` (``[bo]``
-settings in TOML syntax) adds one more planner, e.g. ``--variant 'batch_siblings = true'``.
+settings in TOML syntax) adds one more planner, e.g. ``--variant 'batch_siblings = false'``.
 
     python benchmarks/bench_planner.py [--plans 20] [--warmup 600] [--objectives ucb,variance]
         [--scenario sh2007-5ha] [--variant 'frontier_in_batch = "always"']

@@ -1,6 +1,6 @@
 """Planner time on a finished run's own plans: its poses, maps and beams, no training.
 
-    python benchmarks/replan_run.py RUN [--plans 12] [--variant 'batch_siblings = true'] ...
+    python benchmarks/replan_run.py RUN [--plans 12] [--variant 'batch_siblings = false'] ...
 
 For each of ``--plans`` of the run's full-tree plans (evenly spread over the survey), the map
 is the run's checkpoint at or before the plan's distance (``[metrics] save_checkpoints``, on in

@@ -145,7 +145,10 @@ def test_botorch_retries_are_counted_per_plan_and_per_run(tmp_path, monkeypatch)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(acquisition, "optimize_acqf", retried)
-    _, out = _run(tmp_path, "retried")
+    # Children expanded one by one, each through optimize_acqf (a batch of siblings is one
+    # batched L-BFGS-B, whose retries test_siblings_optimised_together_make_the_same_kind_of_tree
+    # counts).
+    _, out = _run(tmp_path, "retried", config=_config().replace("bo", batch_siblings=False))
     plans = _plans(out)[1:]
     # The root's myopic optimum, then one qUCB optimisation per expanded node.
     assert all(p["optimiser"]["retried"] == p["optimiser"]["acquisitions"] >= 2 for p in plans)
@@ -182,7 +185,8 @@ def test_a_layer_that_raises_a_programming_error_stops_the_survey(tmp_path, monk
 
 
 @pytest.mark.parametrize(("planner", "settings"),
-                         [("nonmyopic", {}), ("myopic", {}), ("nonmyopic", {"batch_siblings": True}),
+                         [("nonmyopic", {}), ("myopic", {}),
+                          ("nonmyopic", {"batch_siblings": False, "closed_form_gradient": False}),
                           ("nonmyopic", {"endgame": True})])
 def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner, settings):
     config = _config().replace("bo", **settings)
@@ -195,7 +199,7 @@ def test_fixed_clock_reproduces_plans_and_metrics_exactly(tmp_path, planner, set
     assert (runs[0] / "metrics.csv").read_bytes() == (runs[1] / "metrics.csv").read_bytes()
     assert len(decisions(runs[0])) >= 3
     later = decisions(runs[0])[1:]
-    if settings.get("batch_siblings"):
+    if planner == "nonmyopic" and not settings:
         assert {p["outcome"] for p in later} == {"full tree"}
         assert all(p["layers"]["tree"] == "ok" for p in later)
     if settings.get("endgame"):
@@ -281,6 +285,29 @@ def test_siblings_optimised_together_make_the_same_kind_of_tree(objective):
 def test_siblings_together_need_a_qucb_batch_without_pending_points(change):
     with pytest.raises(ConfigError, match="batch_siblings"):
         BOConfig(batch_siblings=True, **change)
+    # By default they are batched only where they can be: these settings expand one by one.
+    assert not bo.NonMyopicPlanner.batch_siblings_for(BOConfig(**change))
+
+
+def test_auto_batches_and_closes_the_gradient_for_the_nonmyopic_planner_only():
+    """campaign-v26 flew both for the non-myopic planner; the myopic one's campaigns flew
+    neither (it has no tree, and its UCB optimum keeps autograd's rounding)."""
+    config = BOConfig()
+    assert config.batch_siblings == "auto" and config.closed_form_gradient == "auto"
+    assert bo.NonMyopicPlanner.batch_siblings_for(config)
+    assert bo.NonMyopicPlanner.closed_form_gradient_for(config)
+    assert not bo.MyopicPlanner.batch_siblings_for(config)
+    assert not bo.MyopicPlanner.closed_form_gradient_for(config)
+    off = BOConfig(batch_siblings=False, closed_form_gradient=False)
+    assert not bo.NonMyopicPlanner.batch_siblings_for(off)
+    assert not bo.NonMyopicPlanner.closed_form_gradient_for(off)
+    assert bo.MyopicPlanner.closed_form_gradient_for(BOConfig(closed_form_gradient=True))
+
+
+@pytest.mark.parametrize("name", ["batch_siblings", "closed_form_gradient"])
+def test_the_batch_and_gradient_settings_refuse_other_words(name):
+    with pytest.raises(ConfigError, match=name):
+        BOConfig(**{name: "yes"})
 
 
 def test_candidates_inside_the_excluded_disc_are_never_proposed():

@@ -118,6 +118,11 @@ class _BOPlanner:
     use_tree = False
     default_opening = "none"
     """What ``[bo] opening = "auto"`` means for this planner."""
+    default_closed_form_gradient = False
+    """What ``[bo] closed_form_gradient = "auto"`` means for this planner."""
+    default_batch_siblings = False
+    """What ``[bo] batch_siblings = "auto"`` means for this planner, where the batch can be
+    formed (:attr:`BOConfig.can_batch_siblings`)."""
 
     def __init__(self, area: SurveyArea, swath: SwathModel, turning_radius: float,
                  config: BOConfig | None = None, seed: int = 0,
@@ -140,6 +145,8 @@ class _BOPlanner:
         self.turning_radius = turning_radius
         c = self.config
         self._rng = np.random.default_rng(seed)
+        self._closed_form = self.closed_form_gradient_for(c)
+        self._batch_siblings = self.use_tree and self.batch_siblings_for(c)
         self.exclusion_radius = c.exclusion_turning_radii * turning_radius
         self.value_settings = ValueSettings(c.objective, c.beta, c.value_step, c.value_across,
                                             c.value_cell, c.fantasy_step, c.fantasy_across,
@@ -170,6 +177,23 @@ class _BOPlanner:
         """The opening this planner flies under ``config``: ``config.opening``, or the
         planner's ``default_opening`` where that is ``auto``."""
         return cls.default_opening if config.opening == "auto" else config.opening
+
+    @classmethod
+    def closed_form_gradient_for(cls, config: BOConfig) -> bool:
+        """Whether this planner differentiates the joint posterior in closed form under
+        ``config``: ``config.closed_form_gradient``, or the planner's default where ``auto``."""
+        flag = config.closed_form_gradient
+        return cls.default_closed_form_gradient if flag == "auto" else bool(flag)
+
+    @classmethod
+    def batch_siblings_for(cls, config: BOConfig) -> bool:
+        """Whether this planner's tree optimises a node's children in one batch under
+        ``config``: ``config.batch_siblings``, or, where ``auto``, the planner's default
+        wherever the batch can be formed."""
+        flag = config.batch_siblings
+        if flag == "auto":
+            return cls.default_batch_siblings and config.can_batch_siblings
+        return bool(flag)
 
     def _update_swept(self, context: PlanningContext) -> None:
         """Add the beams recorded since the last plan to the coverage belief."""
@@ -357,7 +381,7 @@ class _BOPlanner:
                 try:
                     tree = TreeSearch(self._expand, self._condition, c.max_depth,
                                       c.exploration, c.gamma,
-                                      self._expand_siblings if c.batch_siblings else None)
+                                      self._expand_siblings if self._batch_siblings else None)
                     result = tree.search(start, belief, deadline)
                     timing["optimise_q_s"] = result.optimise_s
                     timing["condition_q_s"] = result.condition_s
@@ -429,7 +453,7 @@ class _BOPlanner:
             myopic, _ = optimise_ucb(posterior, self.horizon_bounds(start, root=True), c.beta, 1,
                                      self._seed(), c.num_restarts, c.raw_samples, c.maxiter,
                                      exclude=self._exclusion(start), mean_term=c.mean_term,
-                                     log=self._log, closed_form_gradient=c.closed_form_gradient)
+                                     log=self._log, closed_form_gradient=self._closed_form)
             if len(myopic) == 0:
                 raise PlanningFailure("the UCB optimum lies inside the excluded disc")
             layers["myopic"] = "ok"
@@ -584,7 +608,7 @@ class _BOPlanner:
                                      c.raw_samples, c.maxiter, c.mc_samples,
                                      exclude=self._exclusion(node.pose), mean_term=c.mean_term,
                                      log=self._log, pending=pending, mc_ftol=c.mc_ftol,
-                                     closed_form_gradient=c.closed_form_gradient)
+                                     closed_form_gradient=self._closed_form)
         return self._expansion(node, np.vstack([pending, candidates, added]))
 
     def _expand_siblings(self, nodes: list[Node]) -> list[Expansion]:
@@ -599,7 +623,7 @@ class _BOPlanner:
                                self._exclusion(node.pose), self._seed()) for node in nodes]
         optimised = optimise_qucb_together(problems, c.beta, c.q, c.num_restarts,
                                            c.raw_samples, c.maxiter, c.mc_samples, c.mean_term,
-                                           self._log, c.mc_ftol, c.closed_form_gradient)
+                                           self._log, c.mc_ftol, self._closed_form)
         return [self._expansion(node, np.vstack([candidates, added]))
                 for node, candidates, (_, added) in zip(nodes, optimised, places, strict=True)]
 
@@ -683,3 +707,6 @@ class NonMyopicPlanner(_BOPlanner):
     name = "nonmyopic"
     use_tree = True
     default_opening = "perimeter"  # campaign-v20 (docs/design.md, "The perimeter opening")
+    # campaign-v26 (docs/design.md, "campaign-v26's verdict")
+    default_closed_form_gradient = True
+    default_batch_siblings = True

@@ -143,15 +143,17 @@ class BOConfig:
             (docs/design.md, "Planner time"); the analytic UCB always keeps L-BFGS-B's own.
         closed_form_gradient: BoTorch's optimiser differentiates the map's joint posterior in
             closed form rather than by autograd through the kernel: the same values,
-            gradients equal to rounding, faster (off by default: it changes decisions at the
-            rounding level, docs/design.md, "Planner time").
+            gradients equal to rounding, faster. ``auto`` (the default): the planner's own,
+            on for the non-myopic planner (campaign-v26) and off for the myopic one, whose
+            campaigns flew without it (it changes decisions at the rounding level;
+            docs/design.md, "Planner time").
         batch_siblings: the tree expands a node's children together, their qUCB restarts
             optimised in one batched L-BFGS-B on all their maps at once (in each box's unit
             square), instead of one ``optimize_acqf`` per child: faster, other rounding and
-            other iterations, so other decisions (off by default until a campaign has flown
-            it; docs/design.md, "Where a plan's time could still go"). Needs q >= 2 and
-            ``frontier_in_batch = "never"``; ``closed_form_gradient`` applies to the batch
-            too.
+            other iterations, so other decisions. ``auto`` (the default): on wherever it can
+            be, q >= 2 and ``frontier_in_batch = "never"`` (campaign-v26; docs/design.md,
+            "campaign-v26's verdict"); ``true`` needs both; ``closed_form_gradient`` applies
+            to the batch too. Only the non-myopic planner has a tree.
     """
 
     objective: str = "ucb"
@@ -197,8 +199,8 @@ class BOConfig:
     maxiter: int = 30
     mc_samples: int = 64
     mc_ftol: float = 0.0
-    closed_form_gradient: bool = False
-    batch_siblings: bool = False
+    closed_form_gradient: bool | str = "auto"
+    batch_siblings: bool | str = "auto"
 
     def __post_init__(self) -> None:
         for name in ("q", "max_depth", "heading_initial", "value_across", "fantasy_across",
@@ -227,9 +229,19 @@ class BOConfig:
                               f"{self.endgame_margin!r}")
         if not 0.0 <= self.mc_ftol < 1.0:
             raise ConfigError(f"BOConfig.mc_ftol must lie in [0, 1), got {self.mc_ftol!r}")
-        if self.batch_siblings and (self.q < 2 or self.frontier_in_batch != "never"):
+        for name in ("closed_form_gradient", "batch_siblings"):
+            if getattr(self, name) not in (True, False, "auto"):
+                raise ConfigError(f"BOConfig.{name} must be true, false or 'auto', got "
+                                  f"{getattr(self, name)!r}")
+        if self.batch_siblings is True and not self.can_batch_siblings:
             raise ConfigError("BOConfig.batch_siblings needs q >= 2 and frontier_in_batch = "
                               f"'never' (got q = {self.q}, {self.frontier_in_batch!r})")
         if self.objective not in ("ucb", "variance"):
             raise ConfigError(f"BOConfig.objective must be 'ucb' or 'variance', got "
                               f"{self.objective!r}")
+
+    @property
+    def can_batch_siblings(self) -> bool:
+        """Whether a node's children can be optimised in one batch: a qUCB batch (q >= 2)
+        with no pending frontier points in it."""
+        return self.q >= 2 and self.frontier_in_batch == "never"
