@@ -6,14 +6,12 @@
 # in campaign-v26); the lawn-mowers flown again go to runs/campaign-v26z-lawnmower.
 cd /work/main
 export PYTHONPATH=/work/frozen-v26z/src BATHYPLAN_DATA=/work/shared/bathy OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-for scenario in sh2007-10ha sh2007-5ha; do
-  mkdir -p runs/campaign-v26z/$scenario
-  [ -e runs/campaign-v26z/$scenario/lawnmower ] || \
-    ln -s ../../../results/campaign-v10/$scenario/lawnmower runs/campaign-v26z/$scenario/lawnmower
-done
 for job in "sh2007-10ha nonmyopic campaign-v26z" "sh2007-5ha nonmyopic campaign-v26z" \
            "sh2007-10ha lawnmower campaign-v26z-lawnmower" "sh2007-5ha lawnmower campaign-v26z-lawnmower"; do
   set -- $job
   .venv/bin/python -m bathyplan.cli.main campaign --scenarios $1 --planners $2 --seeds 0-9 \
     --out runs/$3 --workers 2 --no-progress || exit 1
+  if [ $3 = campaign-v26z ] && [ ! -e runs/campaign-v26z/$1/lawnmower ]; then  # the level, for the report
+    ln -s ../../../results/campaign-v10/$1/lawnmower runs/campaign-v26z/$1/lawnmower
+  fi
 done
