@@ -44,6 +44,7 @@ from bathyplan.map.svgp import MapConfig, prediction_settings, share_inside
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import GroundTruthEvaluator, scenario_map
+from bathyplan.survey.outputs import computing_platform, platform_label
 from bathyplan.world.scenarios import load_scenario
 
 BASELINE_REF = "f28a40a"  # the map standardised by its first beams, inducing points unbounded
@@ -113,6 +114,7 @@ def main() -> None:
         MapConfig(device=args.device)  # a device that is not there: one line, before any work
     except ConfigError as exc:
         parser.error(str(exc))
+    print(f"host: {platform_label(computing_platform())}")
     scenario = load_scenario("sh2007-5ha")
     base = RunConfig()
     budget = base.replace("survey", budget=600.0)

@@ -26,6 +26,7 @@ from bathyplan.config import RunConfig
 from bathyplan.planners.base import PlanningContext
 from bathyplan.registry import make_planner
 from bathyplan.survey.loop import run_survey
+from bathyplan.survey.outputs import computing_platform, platform_label
 from bathyplan.world.navigation import DriftSimulator
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.sonar import Multibeam, starboard
@@ -53,6 +54,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
+    print(f"host: {platform_label(computing_platform())}")
 
     scenario = load_scenario("sh2007-5ha")
     config = RunConfig()

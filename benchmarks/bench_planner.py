@@ -69,6 +69,7 @@ from bathyplan.registry import make_planner
 from bathyplan.survey.live import LiveSession
 from bathyplan.survey.loop import run_survey
 from bathyplan.survey.mapping import SurveyMapper, scenario_map
+from bathyplan.survey.outputs import computing_platform, platform_label
 from bathyplan.survey.settings import MetricsConfig
 from bathyplan.world.scenarios import load_scenario
 from bathyplan.world.vehicle import DubinsPath, Pose
@@ -252,6 +253,7 @@ def main() -> None:
         MapConfig(device=args.device)  # a device that is not there: one line, before any work
     except ConfigError as exc:
         parser.error(str(exc))
+    print(f"host: {platform_label(computing_platform())}")
 
     try:
         scenario = load_scenario(args.scenario)

@@ -74,6 +74,8 @@ def test_the_summary_names_the_platform_whose_rounding_the_run_has(fast_config):
     assert platform_label(record).endswith(
         f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
         f"numerics {record['numerics']}")
+    if record["cpu_model"]:  # where /proc/cpuinfo tells it: hosts of one name differ
+        assert f"; {record['cpu_model']}), torch" in platform_label(record)
     older = {k: v for k, v in record.items() if k in ("processor", "cpu_capability", "torch")}
     assert platform_label(older).endswith(f"torch {torch.__version__}")
     assert platform_label(None) == "unrecorded"

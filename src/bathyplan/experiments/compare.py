@@ -243,8 +243,9 @@ def compare_campaigns(base_dir: Path, other_dir: Path, figure: Path | None = Non
     for side, labels in platforms.items():
         lines.append(f"- {side} platforms: {'; '.join(labels)}")
     if platforms["BASE"] != platforms["OTHER"]:
-        lines.append("- The platforms differ: a seed's runs round differently there, so a "
-                     "difference is the change's and the host's together.")
+        lines.append("- The platforms differ: a seed's runs may round differently there "
+                     "(where their numerics fingerprints differ, they do), so a difference "
+                     "may be the change's and the host's together; times are the hosts' own.")
     # Per planner, from its first pair: campaigns often link another campaign's baselines.
     for planner in sorted({p for _, p in shared}):
         scenario, planner = next(key for key in shared if key[1] == planner and paired[key])

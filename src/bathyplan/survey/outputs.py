@@ -154,13 +154,17 @@ def computing_platform() -> dict[str, Any]:
 
 
 def platform_label(record: dict[str, Any] | None) -> str:
-    """One line naming a summary's platform (what decides the rounding); ``unrecorded`` for
-    runs made before summaries held it. Records without a numerics fingerprint (before
-    2026-12-17) show the processor and torch alone."""
+    """One line naming a summary's platform (what decides the rounding and the speed);
+    ``unrecorded`` for runs made before summaries held it. Records without a numerics
+    fingerprint (before 2026-12-17) show the processor and torch alone; the CPU's family and
+    model where recorded, since hosts of one name differ in speed (an AVX2 Zen 3 and an
+    AVX-512 Zen 5, both "AMD EPYC", rounded alike and ran a survey 1.8 times apart)."""
     if not record:
         return "unrecorded"
-    label = (f"{record.get('processor', 'unknown')} ({record.get('cpu_capability', '?')}), "
-             f"torch {record.get('torch', '?')}")
+    kind = record.get("cpu_capability", "?")
+    if record.get("cpu_model"):
+        kind += f"; {record['cpu_model']}"
+    label = f"{record.get('processor', 'unknown')} ({kind}), torch {record.get('torch', '?')}"
     if record.get("numerics"):
         label += (f", {record.get('torch_threads', '?')} thread(s), "
                   f"numerics {record['numerics']}")
